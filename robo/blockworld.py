@@ -1,0 +1,253 @@
+"""The blockworld simulator Robo (Sect. 3).
+
+The world is a 10x10 grid whose border ring is wall, so blocks go in the 8x8
+free interior. Cells are written ``(row, col)``, 0-based in that interior.
+
+The robot has a *pose*: a free cell and a heading (N, E, S, W). Poses are
+numbered ``p = (row * 8 + col) * 4 + heading``, 256 per world, whether or not
+the cell is free. Its four sensors look forward, left, right and back; a sensor
+reads ``range + 1 - d`` for the nearest obstacle at distance ``d <= range`` and
+0 when there is none, so with range 5 an adjacent block reads 5.
+
+The three actions are forward, left and right. Where the paper is ambiguous,
+:class:`SimulatorOptions` names each reading; its defaults are the readings
+that reproduce the paper's printed numbers (see ``robo.interpretations``).
+
+Every function here is vectorized over a stack of worlds given as an
+occupancy array ``blocks[w, row, col]`` (bool, shape ``(W, 8, 8)``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable
+
+import numpy as np
+
+from .mdp import StateActionSpace
+
+SIZE = 8
+N_CELLS = SIZE * SIZE
+N_HEADINGS = 4
+N_POSES = N_CELLS * N_HEADINGS
+HEADINGS = ("N", "E", "S", "W")
+DIRECTIONS = np.array([(-1, 0), (0, 1), (1, 0), (0, -1)])  # N, E, S, W
+ACTIONS = ("forward", "left", "right")
+SENSORS = ("forward", "left", "right", "back")
+# Each sensor and each action as a turn of the heading (quarter turns clockwise).
+SENSOR_TURNS = (0, -1, 1, 2)
+ACTION_TURNS = (0, -1, 1)
+
+LATERAL = ("turn", "sidestep")
+BUMP = ("turn", "stay")
+STATES = ("reachable", "all")
+ESTIMATE = ("reachable", "all", "visits")
+
+
+def _check_choice(name: str, value, allowed) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class SimulatorOptions:
+    """Every reading of Sect. 3 the text leaves open.
+
+    lateral
+        What ``left`` and ``right`` do. ``"turn"``: turn 90 degrees, then move
+        one cell in the new heading. ``"sidestep"``: step one cell sideways and
+        keep the heading. Default ``"turn"``.
+    bump
+        What happens when the target cell is an obstacle. ``"turn"``: the robot
+        stays in its cell but the turn of a left or right action happens.
+        ``"stay"``: the pose is unchanged. Default ``"turn"``.
+    states
+        Which readings form S_E. ``"reachable"``: the readings of poses the
+        robot can be in after a move. ``"all"``: the readings of every free
+        pose. Default ``"reachable"``.
+    estimate
+        Which poses sharing a reading are averaged to estimate P(s'|a,s), each
+        with equal weight. ``"reachable"``: the reachable poses (with
+        ``states="all"``: every free pose). ``"all"``: every free pose whose
+        reading is in S_E. ``"visits"``: the reachable poses, each weighted by
+        how many (pose, action) pairs lead to it. Default ``"reachable"``.
+    sensor_range
+        How many cells a sensor sees. Default 5, as in the paper.
+
+    The defaults are the only combination that reproduces the empty-world
+    utilities 19.264 and -4.473 together with Sect. 9.2 (see
+    :mod:`robo.interpretations`).
+    """
+
+    lateral: str = "turn"
+    bump: str = "turn"
+    states: str = "reachable"
+    estimate: str = "reachable"
+    sensor_range: int = 5
+
+    def __post_init__(self):
+        _check_choice("lateral", self.lateral, LATERAL)
+        _check_choice("bump", self.bump, BUMP)
+        _check_choice("states", self.states, STATES)
+        _check_choice("estimate", self.estimate, ESTIMATE)
+        if isinstance(self.sensor_range, bool) or not isinstance(self.sensor_range, (int, np.integer)) \
+                or not 1 <= self.sensor_range <= SIZE:
+            raise ValueError(f"sensor_range must be an integer from 1 to {SIZE}, got {self.sensor_range!r}")
+
+
+def parse_cell(text: str) -> tuple[int, int]:
+    """``"ROW,COL"`` -> ``(row, col)``; both 0..7."""
+    parts = text.split(",")
+    try:
+        row, col = (int(p) for p in parts)
+        if len(parts) != 2:
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"malformed cell {text!r}: write ROW,COL with integers 0..{SIZE - 1}") from None
+    return row, col
+
+
+@dataclass(frozen=True)
+class World:
+    """A blockworld: the set of blocked cells of the 8x8 interior."""
+
+    blocks: tuple[tuple[int, int], ...] = field(default=())
+
+    def __post_init__(self):
+        cells = []
+        for cell in self.blocks:
+            try:
+                row, col = (int(x) for x in cell)
+            except (TypeError, ValueError):
+                raise ValueError(f"a cell is a pair (row, col), got {cell!r}") from None
+            if not (0 <= row < SIZE and 0 <= col < SIZE):
+                raise ValueError(f"cell {row},{col} is outside the interior: rows and columns are 0..{SIZE - 1}")
+            cells.append((row, col))
+        if len(set(cells)) != len(cells):
+            dup = next(c for c in cells if cells.count(c) > 1)
+            raise ValueError(f"cell {dup[0]},{dup[1]} is given twice: each block is a distinct cell")
+        if len(cells) >= N_CELLS:
+            raise ValueError(f"a world holds at most {N_CELLS - 1} blocks, so that the robot has a free cell")
+        object.__setattr__(self, "blocks", tuple(sorted(cells)))
+
+    @classmethod
+    def parse(cls, cells: Iterable[str]) -> "World":
+        """Build a world from CLI cells such as ``["3,4", "0,0"]``."""
+        return cls(tuple(parse_cell(c) for c in cells))
+
+    @classmethod
+    def from_occupancy(cls, occ: np.ndarray) -> "World":
+        return cls(tuple(map(tuple, np.argwhere(np.asarray(occ, bool)).tolist())))
+
+    @property
+    def occupancy(self) -> np.ndarray:
+        """Blocked cells of the interior, shape ``(8, 8)``."""
+        occ = np.zeros((SIZE, SIZE), bool)
+        for row, col in self.blocks:
+            occ[row, col] = True
+        return occ
+
+    def __str__(self) -> str:
+        return draw(self)
+
+
+def draw(world: World, pose: int | None = None) -> str:
+    """The world as text: ``#`` wall or block, ``.`` free, the robot as an arrow."""
+    occ = np.pad(world.occupancy, 1, constant_values=True)
+    chars = np.where(occ, "#", ".")
+    if pose is not None:
+        cell, heading = divmod(int(pose), N_HEADINGS)
+        chars[cell // SIZE + 1, cell % SIZE + 1] = "^>v<"[heading]
+    return "\n".join(" ".join(row) for row in chars)
+
+
+def occupancies(worlds: Iterable[World]) -> np.ndarray:
+    """Stack worlds into ``blocks[w, row, col]``, shape ``(W, 8, 8)``."""
+    return np.array([w.occupancy for w in worlds], dtype=bool).reshape(-1, SIZE, SIZE)
+
+
+def _obstacle_distances(blocks: np.ndarray, sensor_range: int) -> np.ndarray:
+    """``dist[w, cell, d]``: sensor value toward absolute direction ``d``."""
+    pad = sensor_range
+    grid = np.pad(blocks, ((0, 0), (pad, pad), (pad, pad)), constant_values=True)
+    rows, cols = np.divmod(np.arange(N_CELLS), SIZE)
+    out = np.zeros((blocks.shape[0], N_CELLS, N_HEADINGS), np.int8)
+    for d, (dr, dc) in enumerate(DIRECTIONS):
+        for k in range(sensor_range, 0, -1):  # nearest obstacle wins
+            hit = grid[:, rows + pad + k * dr, cols + pad + k * dc]
+            out[:, :, d] = np.where(hit, sensor_range + 1 - k, out[:, :, d])
+    return out
+
+
+def sensor_readings(blocks: np.ndarray, sensor_range: int = 5) -> np.ndarray:
+    """``readings[w, pose, sensor]`` for sensors forward, left, right, back.
+
+    Shape ``(W, 256, 4)``; poses on blocked cells are included (and meaningless).
+    """
+    dist = _obstacle_distances(np.asarray(blocks, bool), sensor_range)
+    headings = np.arange(N_HEADINGS)
+    absolute = (headings[:, None] + np.array(SENSOR_TURNS)[None, :]) % N_HEADINGS  # (heading, sensor)
+    return dist[:, :, absolute].reshape(dist.shape[0], N_POSES, len(SENSORS))
+
+
+def step(blocks: np.ndarray, options: SimulatorOptions = SimulatorOptions()) -> tuple[np.ndarray, np.ndarray]:
+    """The deterministic pose dynamics of a stack of worlds.
+
+    Returns ``successor[w, pose, action]`` (a pose index) and
+    ``bumped[w, pose, action]``, both of shape ``(W, 256, 3)``.
+    """
+    blocks = np.asarray(blocks, bool)
+    n_worlds = blocks.shape[0]
+    walled = np.pad(blocks, ((0, 0), (1, 1), (1, 1)), constant_values=True)
+    pose = np.arange(N_POSES)
+    cell, heading = np.divmod(pose, N_HEADINGS)
+    row, col = np.divmod(cell, SIZE)
+    successor = np.empty((n_worlds, N_POSES, len(ACTIONS)), np.int64)
+    bumped = np.empty((n_worlds, N_POSES, len(ACTIONS)), bool)
+    for a, turn in enumerate(ACTION_TURNS):
+        move = (heading + turn) % N_HEADINGS  # both readings move this way
+        new_heading = move if options.lateral == "turn" else heading
+        tr, tc = row + DIRECTIONS[move, 0], col + DIRECTIONS[move, 1]
+        hit = walled[:, tr + 1, tc + 1]
+        moved = (tr * SIZE + tc).clip(0, N_CELLS - 1) * N_HEADINGS + new_heading
+        stay_heading = new_heading if options.bump == "turn" else heading
+        stayed = cell * N_HEADINGS + stay_heading
+        successor[:, :, a] = np.where(hit, stayed, moved)
+        bumped[:, :, a] = hit
+    return successor, bumped
+
+
+def free_poses(blocks: np.ndarray) -> np.ndarray:
+    """``free[w, pose]``: the pose's cell holds no block. Shape ``(W, 256)``."""
+    blocks = np.asarray(blocks, bool)
+    return np.repeat(~blocks.reshape(blocks.shape[0], N_CELLS), N_HEADINGS, axis=1)
+
+
+def reachable_poses(successor: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """``reach[w, pose]``: some free pose and action lead to the pose."""
+    n_worlds = successor.shape[0]
+    reach = np.zeros((n_worlds, N_POSES), bool)
+    w = np.broadcast_to(np.arange(n_worlds)[:, None, None], successor.shape)
+    src_free = np.broadcast_to(free[:, :, None], successor.shape)
+    reach[w[src_free], successor[src_free]] = True
+    return reach
+
+
+def state_action_space(sensor_range: int = 5) -> StateActionSpace:
+    """The Robo state action space: every reading in {0..range}^4, three actions (Example 2)."""
+    return StateActionSpace((sensor_range + 1) ** len(SENSORS), ACTIONS)
+
+
+def encode(readings, sensor_range: int = 5) -> np.ndarray:
+    """Sensor readings ``(..., 4)`` -> state numbers, base ``range + 1``, forward first."""
+    readings = np.asarray(readings, np.int64)
+    base = sensor_range + 1
+    if readings.shape[-1:] != (len(SENSORS),) or np.any((readings < 0) | (readings > sensor_range)):
+        raise ValueError(f"a reading is four sensor values in 0..{sensor_range}")
+    return ((readings[..., 0] * base + readings[..., 1]) * base + readings[..., 2]) * base + readings[..., 3]
+
+
+def decode(states, sensor_range: int = 5) -> np.ndarray:
+    """State numbers -> sensor readings ``(..., 4)`` (forward, left, right, back)."""
+    states = np.asarray(states, np.int64)
+    base = sensor_range + 1
+    return np.stack([states // base ** k % base for k in (3, 2, 1, 0)], axis=-1)

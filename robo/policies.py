@@ -1,0 +1,99 @@
+"""Policies: random, optimal, random optimal (Sect. 6) and their extension (Sect. 5).
+
+A policy for an environment is ``pi[s, a] = pi(a|s)``, shape ``(n, A)``. A
+policy for the state action space has one row per state of the space, shape
+``(|S|, A)``, and so applies to every realization by :func:`restrict`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .mdp import ACCURACY, GAMMA, MDP, Environment, action_values, check_policy, evaluate, value_iteration
+
+TIES = ("exact", "value-iteration")
+TIE_RULES = ("first", "last")
+EXACT_TOLERANCE = 1e-9
+
+
+def random_policy(n_states: int, n_actions: int = 3) -> np.ndarray:
+    """:math:`\\pi^{rand}`: every action with the same probability."""
+    return np.full((n_states, n_actions), 1.0 / n_actions)
+
+
+def optimal_values(mdp: MDP, gamma: float = GAMMA, accuracy: float = ACCURACY) -> tuple[np.ndarray, np.ndarray]:
+    """V* and Q* to machine precision.
+
+    Value iteration to ``accuracy``, then policy iteration from its greedy
+    policy: evaluate exactly, improve, and stop when no action improves by
+    more than round-off. Returns ``(v, q)``, shapes ``(n,)`` and ``(A, n)``.
+    """
+    q = value_iteration(mdp, gamma, accuracy).q
+    greedy = q.argmax(0)
+    for _ in range(10_000):
+        pi = np.eye(q.shape[0])[greedy]
+        v = evaluate(mdp, pi, gamma)
+        q = action_values(mdp, v, gamma)
+        better = q.max(0) > v + EXACT_TOLERANCE * max(1.0, np.abs(v).max(initial=0))
+        if not better.any():
+            return v, q
+        greedy = np.where(better, q.argmax(0), greedy)
+    raise RuntimeError("policy iteration did not settle")
+
+
+def optimal_actions(mdp: MDP, gamma: float = GAMMA, *, ties: str = "exact",
+                    tolerance: float | None = None) -> np.ndarray:
+    """:math:`A^*(s) = \\{a : Q^*(a, s) = V^*(s)\\}` as a mask ``(n, A)``.
+
+    Equality needs a tolerance in floating point. ``ties="exact"`` (default)
+    compares V* and Q* solved to machine precision (:func:`optimal_values`)
+    within ``tolerance`` (default 1e-9, relative to max |V*|).
+    ``ties="value-iteration"`` compares the Q and V of value iteration itself
+    within ``tolerance`` (default the accuracy 1e-6), which can miss a tie or
+    admit a near tie.
+    """
+    if ties == "exact":
+        v, q = optimal_values(mdp, gamma)
+        tol = EXACT_TOLERANCE if tolerance is None else tolerance
+        tol *= max(1.0, np.abs(v).max(initial=0))
+    elif ties == "value-iteration":
+        res = value_iteration(mdp, gamma)
+        v, q = res.v, res.q
+        tol = ACCURACY if tolerance is None else tolerance
+    else:
+        raise ValueError(f"ties must be one of {TIES}, got {ties!r}")
+    return (q >= q.max(0) - tol).T
+
+
+def random_optimal_policy(mdp: MDP, gamma: float = GAMMA, **ties) -> np.ndarray:
+    """:math:`\\pi^{rand*}`: a uniform choice among the optimal actions A*(s)."""
+    mask = optimal_actions(mdp, gamma, **ties).astype(float)
+    return mask / mask.sum(1, keepdims=True)
+
+
+def optimal_policy(mdp: MDP, gamma: float = GAMMA, *, tie_rule: str = "first", **ties) -> np.ndarray:
+    """A deterministic optimal policy :math:`\\pi^*`: one action of A*(s).
+
+    ``tie_rule="first"`` takes the first optimal action in the order
+    forward, left, right; ``"last"`` the last.
+    """
+    if tie_rule not in TIE_RULES:
+        raise ValueError(f"tie_rule must be one of {TIE_RULES}, got {tie_rule!r}")
+    mask = optimal_actions(mdp, gamma, **ties)
+    pick = mask.argmax(1) if tie_rule == "first" else mask.shape[1] - 1 - mask[:, ::-1].argmax(1)
+    return np.eye(mask.shape[1])[pick]
+
+
+def extend(policy, environment: Environment) -> np.ndarray:
+    """:math:`\\pi^e`: the policy on S_E, and uniformly random on S \\ S_E (Sect. 5)."""
+    space = environment.space
+    pi = check_policy(policy, environment.n_states, space.n_actions)
+    out = random_policy(space.n_states, space.n_actions)
+    out[environment.states] = pi
+    return out
+
+
+def restrict(policy, environment: Environment) -> np.ndarray:
+    """A policy for the state action space, as a policy for the realization ``environment``."""
+    space = environment.space
+    pi = check_policy(policy, space.n_states, space.n_actions)
+    return pi[environment.states]

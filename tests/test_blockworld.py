@@ -1,0 +1,157 @@
+"""The simulator of Sect. 3: sensors, moves, bumps and observed realizations."""
+import numpy as np
+import pytest
+from hypothesis import given
+
+from conftest import worlds
+from robo.blockworld import (N_HEADINGS, SIZE, SimulatorOptions, World, decode, draw, encode, free_poses,
+                             occupancies, reachable_poses, sensor_readings, state_action_space, step)
+from robo.realization import observe, realize
+
+N, E, S, W = range(4)
+FORWARD, LEFT, RIGHT = range(3)
+
+
+def pose(row, col, heading):
+    return (row * SIZE + col) * N_HEADINGS + heading
+
+
+def reading(world, p, sensor_range=5):
+    return tuple(sensor_readings(occupancies([world]), sensor_range)[0, p])
+
+
+def test_sensor_values_follow_the_paper():
+    empty = World()
+    # corner, facing the north wall: wall adjacent ahead and to the left, nothing within 5 behind or right
+    assert reading(empty, pose(0, 0, N)) == (5, 5, 0, 0)
+    # two cells from the wall reads 4; five cells reads 1; six or more reads 0
+    assert reading(empty, pose(1, 4, N))[0] == 4
+    assert reading(empty, pose(4, 4, N))[0] == 1
+    assert reading(empty, pose(5, 4, N))[0] == 0
+
+
+def test_figure_one_reading_can_be_built():
+    # s = (4, 2, 5, 0): block two ahead, four to the left, adjacent to the right, nothing behind
+    world = World(((0, 4), (2, 0), (2, 5)))
+    assert reading(world, pose(2, 4, N)) == (4, 2, 5, 0)
+
+
+def test_sensor_range_changes_the_scale():
+    assert reading(World(), pose(0, 0, N), sensor_range=3) == (3, 3, 0, 0)
+    assert reading(World(), pose(2, 2, E), sensor_range=8) == (3, 6, 3, 6)
+
+
+def moves(world, options=SimulatorOptions()):
+    succ, bumped = step(occupancies([world]), options)
+    return succ[0], bumped[0]
+
+
+def test_left_and_right_turn_then_move_by_default():
+    succ, bumped = moves(World())
+    assert succ[pose(3, 3, N), FORWARD] == pose(2, 3, N)
+    assert succ[pose(3, 3, N), LEFT] == pose(3, 2, W)
+    assert succ[pose(3, 3, N), RIGHT] == pose(3, 4, E)
+    assert not bumped[pose(3, 3, N)].any()
+
+
+def test_sidestep_keeps_the_heading():
+    succ, _ = moves(World(), SimulatorOptions(lateral="sidestep"))
+    assert succ[pose(3, 3, N), LEFT] == pose(3, 2, N)
+    assert succ[pose(3, 3, E), RIGHT] == pose(4, 3, E)
+
+
+def test_bump_turns_in_place_or_stays():
+    succ, bumped = moves(World())
+    corner = pose(0, 0, N)
+    assert bumped[corner, FORWARD] and bumped[corner, LEFT] and not bumped[corner, RIGHT]
+    assert succ[corner, FORWARD] == corner
+    assert succ[corner, LEFT] == pose(0, 0, W)
+    succ, _ = moves(World(), SimulatorOptions(bump="stay"))
+    assert succ[corner, LEFT] == corner
+
+
+def test_blocks_are_obstacles():
+    succ, bumped = moves(World(((2, 3),)))
+    assert bumped[pose(3, 3, N), FORWARD] and succ[pose(3, 3, N), FORWARD] == pose(3, 3, N)
+
+
+@given(worlds)
+def test_unreachable_poses_have_their_back_to_an_obstacle_and_a_free_front(world):
+    blocks = occupancies([world])
+    succ, _ = step(blocks)
+    free = free_poses(blocks)
+    reach = reachable_poses(succ, free)[0]
+    r = sensor_readings(blocks)[0]
+    predicted = free[0] & ~((r[:, 3] == 5) & (r[:, 0] != 5))
+    assert np.array_equal(reach, predicted)
+
+
+@given(worlds)
+def test_realization_is_a_realization_of_the_state_action_space(world):
+    m = realize(world)
+    space = state_action_space()
+    assert set(m.states) <= set(range(space.n_states))
+    assert np.allclose(m.P.sum(-1), 1)
+    assert m.R.shape == m.P.shape
+    assert m.n_states == len(set(m.states))
+
+
+def test_state_readings_options():
+    empty = World()
+    assert realize(empty).n_states == 56
+    assert realize(empty, SimulatorOptions(states="all")).n_states == 64
+
+
+@pytest.mark.parametrize("estimate", ["reachable", "all", "visits"])
+def test_every_estimate_gives_stochastic_rows(estimate):
+    m = realize(World(((2, 2), (5, 6))), SimulatorOptions(estimate=estimate))
+    assert np.allclose(m.P.sum(-1), 1)
+
+
+def test_family_observation_matches_one_world_at_a_time():
+    ws = [World(), World(((0, 0),)), World(((3, 4), (4, 3)))]
+    fam = observe(ws)
+    for w, m in zip(ws, fam):
+        single = realize(w)
+        assert np.array_equal(single.states, m.states)
+        assert np.array_equal(single.P, m.P)
+        assert np.array_equal(single.R, m.R)
+
+
+def test_encode_decode_roundtrip():
+    codes = np.arange(state_action_space().n_states)
+    assert np.array_equal(encode(decode(codes)), codes)
+    with pytest.raises(ValueError, match="0..5"):
+        encode([6, 0, 0, 0])
+
+
+@pytest.mark.parametrize("blocks, message", [
+    (((8, 1),), "outside the interior"),
+    (((1, -1),), "outside the interior"),
+    (((1, 1), (1, 1)), "given twice"),
+    ((("a", 1),), "pair"),
+])
+def test_bad_worlds_are_refused(blocks, message):
+    with pytest.raises(ValueError, match=message):
+        World(blocks)
+
+
+@pytest.mark.parametrize("text", ["1", "1,2,3", "a,b", "", "1.5,2"])
+def test_malformed_cells_are_refused(text):
+    with pytest.raises(ValueError, match="malformed cell"):
+        World.parse([text])
+
+
+@pytest.mark.parametrize("kwargs", [dict(lateral="diagonal"), dict(bump="x"), dict(states="some"),
+                                    dict(estimate="?"), dict(sensor_range=0), dict(sensor_range=9),
+                                    dict(sensor_range=2.5)])
+def test_bad_options_are_refused(kwargs):
+    with pytest.raises(ValueError, match="must be"):
+        SimulatorOptions(**kwargs)
+
+
+def test_draw_shows_walls_blocks_and_robot():
+    text = draw(World(((0, 0),)), pose(1, 1, E))
+    rows = text.splitlines()
+    assert len(rows) == 10 and rows[0] == " ".join("#" * 10)
+    assert rows[1].split()[1] == "#" and rows[2].split()[2] == ">"

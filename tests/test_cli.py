@@ -1,0 +1,93 @@
+"""The command line: its JSON contract and its one-line errors (exit status 2)."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROBO = [sys.executable, "-m", "robo.cli"]
+
+
+def run(*args):
+    return subprocess.run(ROBO + list(args), capture_output=True, text=True, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+
+
+def test_world_json_for_the_empty_world():
+    p = run("world", "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert set(out) == {"blocks", "gamma", "n_states", "utility"}
+    assert out["blocks"] == [] and out["gamma"] == 0.95 and out["n_states"] == 56
+    assert round(out["utility"]["optimal"], 3) == 19.264
+    assert round(out["utility"]["random"], 3) == -4.473
+    assert round(out["utility"]["random_optimal"], 3) == 19.264
+
+
+def test_world_text_draws_the_world():
+    p = run("world", "0,0", "7,7")
+    assert p.returncode == 0
+    lines = p.stdout.splitlines()
+    assert lines[1].split()[1] == "#" and lines[8].split()[8] == "#"
+    assert any(line.startswith("|S_E| =") for line in lines)
+
+
+def test_world_json_blocks_and_gamma():
+    out = json.loads(run("world", "3,4", "0,0", "--gamma", "0.9", "--json").stdout)
+    assert out["blocks"] == [[0, 0], [3, 4]] and out["gamma"] == 0.9
+    assert out["utility"]["optimal"] <= 1 / (1 - 0.9)
+
+
+def test_generalize_json():
+    out = json.loads(run("generalize", "1,3", "--family", "one-block", "--json").stdout)
+    assert out == {**out, "blocks": [[1, 3]], "family": "one-block", "n_worlds": 64}
+    assert round(out["utility"], 3) == 14.873
+
+
+def test_rank_one_block_json_reproduces_sect_9_2():
+    out = json.loads(run("rank", "--family", "one-block", "--json").stdout)
+    assert out["family"] == "one-block" and out["n_worlds"] == 64 and len(out["worlds"]) == 64
+    u = [w["utility"] for w in out["worlds"]]
+    assert u == sorted(u, reverse=True)
+    assert round(u[0], 3) == 14.873 and round(u[-1], 3) == 13.584
+    assert out["worlds"][0]["n_states"] == 100
+    assert sorted(tuple(w["blocks"][0]) for w in out["worlds"]) == [(r, c) for r in range(8) for c in range(8)]
+
+
+def test_rank_random_family_is_reproducible():
+    a = json.loads(run("rank", "--family", "random:2:5:7", "--json").stdout)
+    b = json.loads(run("rank", "--family", "random:2:5:7", "--json").stdout)
+    assert a == b and a["n_worlds"] == 5
+    assert all(len(w["blocks"]) == 2 for w in a["worlds"])
+
+
+@pytest.mark.parametrize("args, message", [
+    (["world", "8,0"], "outside the interior"),
+    (["world", "0,-1"], "outside the interior"),
+    (["world", "-1,0"], "outside the interior"),
+    (["world", "--bogus"], "unrecognized arguments"),
+    (["world", "2,2", "2,2"], "given twice"),
+    (["world", "2;2"], "malformed cell"),
+    (["world", "2,2,2"], "malformed cell"),
+    (["world", "--gamma", "1"], "gamma must be in [0, 1)"),
+    (["world", "--gamma", "-0.5"], "gamma must be in [0, 1)"),
+    (["world", "--gamma", "abc"], "gamma must be"),
+    (["rank", "--family", "five-block"], "unknown family"),
+    (["rank", "--family", "random:2:3"], "malformed family"),
+    (["rank", "--family", "random:x:3:1"], "malformed family"),
+    (["rank", "--family", "random:64:3:1"], "malformed family"),
+    (["rank", "--family", "random:2:0:1"], "malformed family"),
+    (["rank"], "required: --family"),
+    (["generalize", "1,1"], "required: --family"),
+    (["world", "--sensor-range", "0"], "sensor range"),
+    (["world", "--lateral", "hop"], "invalid choice"),
+    (["fly"], "invalid choice"),
+])
+def test_bad_input_gets_one_line_and_status_2(args, message):
+    p = run(*args)
+    assert p.returncode == 2
+    assert p.stdout == ""
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, p.stderr
+    assert lines[0].startswith("robo: error: ") and message in lines[0]
+    assert "Traceback" not in p.stderr

@@ -1,0 +1,77 @@
+"""The reinforcement function of Sect. 3 and its two readings."""
+import numpy as np
+import pytest
+from hypothesis import given
+
+from conftest import worlds
+
+from robo.blockworld import decode, encode, state_action_space
+from robo.realization import observe
+from robo.rewards import PRECEDENCE, RewardFunction
+
+ALL = np.arange(state_action_space().n_states)
+
+
+def R(s, a, s2, **kw):
+    return float(RewardFunction(**kw)(encode(s), a, encode(s2)))
+
+
+def test_far_from_obstacles_is_rewarded():
+    assert R((5, 0, 0, 0), 0, (3, 3, 0, 1)) == 1
+
+
+def test_bump_is_punished():
+    assert R((5, 0, 0, 0), 0, (5, 0, 0, 0)) == -1
+    assert R((0, 5, 0, 0), 1, (5, 0, 0, 0)) == -1  # left into an adjacent block
+
+
+def test_moving_away_and_towards():
+    assert R((4, 4, 0, 0), 2, (4, 2, 0, 0)) == 1  # sum falls by 2
+    assert R((4, 0, 0, 0), 0, (5, 0, 0, 0)) == -1  # sum rises by 1
+
+
+def test_strict_reading_leaves_room_for_zero():
+    assert R((4, 4, 0, 0), 0, (4, 3, 0, 0)) == 0  # sum falls by 1
+    assert R((4, 4, 0, 0), 0, (4, 4, 0, 0)) == 0  # unchanged
+    assert R((4, 4, 0, 0), 0, (4, 3, 0, 0), inequalities="literal") == 1
+    assert R((4, 4, 0, 0), 0, (4, 4, 0, 0), inequalities="literal") == -1
+
+
+def test_literal_reading_never_gives_zero():
+    rf = RewardFunction(inequalities="literal")
+    rng = np.random.default_rng(0)
+    s, s2 = rng.choice(ALL, 5000), rng.choice(ALL, 5000)
+    values = rf(s, rng.integers(0, 3, 5000), s2)
+    assert set(np.unique(values)) == {-1.0, 1.0}
+
+
+def test_precedence_matters_for_literal_thresholds():
+    rng = np.random.default_rng(1)
+    s, a, s2 = rng.choice(ALL, 20000), rng.integers(0, 3, 20000), rng.choice(ALL, 20000)
+    literal = [RewardFunction(inequalities="literal", precedence=p)(s, a, s2) for p in PRECEDENCE]
+    assert not np.array_equal(*literal)
+
+
+@given(worlds)
+def test_under_strict_thresholds_precedence_only_settles_far_moves_towards_obstacles(world):
+    fam = [observe([world], reward=RewardFunction(precedence=p)) for p in PRECEDENCE]
+    differ = fam[0].reward != fam[1].reward
+    obs = fam[0]
+    s = decode(obs.states[obs.successor_state.clip(0)])  # successor readings
+    before = decode(obs.states[np.where(obs.pose_state >= 0, obs.pose_state, 0)])[:, :, None, :]
+    far_and_towards = np.all(s <= 3, -1) & ((s.sum(-1) - before.sum(-1)) > 0)
+    used = obs.pose_state[:, :, None] >= 0
+    assert not np.any(differ & used & ~far_and_towards)
+
+
+def test_table_shape():
+    states = np.array([0, 7, 100])
+    table = RewardFunction().table(states)
+    assert table.shape == (3, 3, 3)
+    assert table[1, 0, 2] == RewardFunction()(states[0], 1, states[2])
+
+
+@pytest.mark.parametrize("kw", [dict(inequalities="loose"), dict(precedence="first")])
+def test_bad_reward_options(kw):
+    with pytest.raises(ValueError, match="must be one of"):
+        RewardFunction(**kw)

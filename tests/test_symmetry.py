@@ -1,0 +1,51 @@
+"""The symmetry of the square: rotations keep a realization, mirrors mirror it."""
+import numpy as np
+from hypothesis import given, strategies as st
+
+from conftest import worlds
+from robo.blockworld import World
+from robo.families import all_worlds
+from robo.realization import realize
+from robo.symmetry import MIRROR_ACTIONS, classes, is_mirror, mirror_states, transform
+
+rotations = st.sampled_from([1, 2, 3])
+mirrors = st.sampled_from([4, 5, 6, 7])
+
+
+@given(worlds, rotations)
+def test_rotating_a_world_leaves_its_realization_identical(world, g):
+    a, b = realize(world), realize(transform(world, g))
+    assert np.array_equal(a.states, b.states)
+    assert np.array_equal(a.P, b.P)
+    assert np.array_equal(a.R, b.R)
+
+
+@given(worlds, mirrors)
+def test_mirroring_a_world_mirrors_its_realization(world, g):
+    assert is_mirror(g)
+    a, b = realize(world), realize(transform(world, g))
+    image = mirror_states(a.states)
+    assert np.array_equal(np.sort(image), b.states)
+    rows = b.environment.index(image)  # row in b of each state of a
+    for act in range(3):
+        mirrored = np.zeros_like(b.P[0])
+        mirrored[np.ix_(rows, rows)] = a.P[act]
+        assert np.array_equal(mirrored, b.P[MIRROR_ACTIONS[act]])
+
+
+def test_group_has_eight_distinct_elements():
+    w = World(((0, 1), (2, 5)))
+    assert len({transform(w, g) for g in range(8)}) == 8
+    assert transform(transform(w, 1), 3) == w
+
+
+def burnside(ws, elements):
+    """Orbit count by Burnside's lemma: the mean number of worlds each element fixes."""
+    return sum(sum(transform(w, g) == w for w in ws) for g in elements) / len(elements)
+
+
+def test_class_counts_follow_burnside():
+    for n in (1, 2):
+        ws = all_worlds(n)
+        for elements in (range(8), range(4), (0, 2), (0, 4)):
+            assert classes(ws, elements).max() + 1 == burnside(ws, elements)
