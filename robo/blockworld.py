@@ -68,8 +68,9 @@ class SimulatorOptions:
         Which poses sharing a reading are averaged to estimate P(s'|a,s), each
         with equal weight. ``"reachable"``: the reachable poses (with
         ``states="all"``: every free pose). ``"all"``: every free pose whose
-        reading is in S_E. ``"visits"``: the reachable poses, each weighted by
-        how many (pose, action) pairs lead to it. Default ``"reachable"``.
+        reading is in S_E. ``"visits"``: the poses of S_E, each weighted by
+        how many (pose, action) pairs lead to it (equal weights for a reading
+        that no move leads to). Default ``"reachable"``.
     sensor_range
         How many cells a sensor sees. Default 5, as in the paper.
 

@@ -8,14 +8,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from . import batch
 from .blockworld import SimulatorOptions, World
 from .families import Family
-from .generalization import family_utility, generalization_utilities
 from .mdp import GAMMA, utility, value_iteration
 from .policies import extend, random_optimal_policy, random_policy
 from .realization import observe, realize
 from .rewards import RewardFunction
-from .symmetry import classes
 
 DEFAULT_OPTIONS = SimulatorOptions()
 DEFAULT_REWARD = RewardFunction()
@@ -36,7 +35,7 @@ def generalize(world: World, family: Family, options: SimulatorOptions = DEFAULT
     """:math:`V_{\\mathbf{E}}(\\pi^{rand*})` of ``world``'s random optimal policy over ``family``."""
     m = realize(world, options, reward)
     policy = extend(random_optimal_policy(m, gamma, ties=ties), m.environment)
-    return family_utility(policy, observe(family.worlds, options, reward), gamma)
+    return float(batch.cross_utilities(policy[None], observe(family.worlds, options, reward), gamma).mean())
 
 
 def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
@@ -45,9 +44,8 @@ def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: Re
 
     Columns: ``world`` (index in the family), ``blocks``, ``n_states``, ``utility``.
     """
-    realizations = observe(family.worlds, options, reward)
-    labels = classes(family.worlds) if family.closed_under_symmetry else None
-    u = generalization_utilities(realizations, gamma, classes=labels, ties=ties)
+    u, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
+                                                 family.closed_under_symmetry)
     table = pd.DataFrame({"world": np.arange(len(family)), "blocks": [w.blocks for w in family.worlds],
-                          "n_states": realizations.n_states, "utility": u})
+                          "n_states": n_states, "utility": u})
     return table.sort_values("utility", ascending=False, kind="stable").reset_index(drop=True)

@@ -84,8 +84,20 @@ class Realizations:
     def local_states(self, w: int) -> np.ndarray:
         return self.states[self.offsets[w]:self.offsets[w + 1]]
 
-    def __getitem__(self, w: int) -> Realization:
-        """The dense MDP of world ``w``."""
+    def subset(self, members) -> "Realizations":
+        """The realizations of the given members only, in that order."""
+        members = np.asarray(members, np.int64)
+        sizes = self.n_states[members]
+        offsets = np.concatenate([[0], np.cumsum(sizes)])
+        shift = (offsets[:-1] - self.offsets[members])[:, None]
+        pose_state = np.where(self.pose_state[members] >= 0, self.pose_state[members] + shift, -1)
+        successor = np.where(self.successor_state[members] >= 0, self.successor_state[members] + shift[..., None], -1)
+        states = np.concatenate([self.local_states(w) for w in members]) if members.size else self.states[:0]
+        return Realizations(tuple(self.worlds[w] for w in members), self.options, self.reward_function, offsets,
+                            states, pose_state, successor, self.weight[members], self.reward[members])
+
+    def transitions(self, w: int) -> np.ndarray:
+        """World ``w``'s dense ``P[a, s, s']``, shape ``(A, n, n)``."""
         lo, hi = self.offsets[w], self.offsets[w + 1]
         n, n_actions = hi - lo, self.successor_state.shape[-1]
         p = np.flatnonzero(self.pose_state[w] >= 0)
@@ -93,10 +105,13 @@ class Realizations:
         P = np.zeros((n_actions, n, n))
         for a in range(n_actions):
             np.add.at(P[a], (src, self.successor_state[w, p, a] - lo), self.weight[w, p])
-        P /= P.sum(-1, keepdims=True)
+        return P / P.sum(-1, keepdims=True)
+
+    def __getitem__(self, w: int) -> Realization:
+        """The dense MDP of world ``w``."""
         states = self.local_states(w)
-        env = Environment(self.space, states, P)
-        R = self.reward_function.table(states, n_actions, self.options.sensor_range)
+        env = Environment(self.space, states, self.transitions(w))
+        R = self.reward_function.table(states, env.P.shape[0], self.options.sensor_range)
         return Realization(env, R, self.worlds[w], self.options, self.reward_function)
 
     def __iter__(self):
@@ -133,6 +148,9 @@ def observe(worlds: Sequence[World], options: SimulatorOptions = SimulatorOption
         src = np.broadcast_to(free[:, :, None], successor.shape)
         np.add.at(weight, (w_idx[src], successor[src]), 1.0)
         weight *= shown
+        # a reading shown only by poses nothing leads to (states="all") falls back to equal weights
+        mass = np.bincount(gid[shown], weights=weight[shown], minlength=states.size)
+        weight = np.where(shown & (mass[gid] == 0), 1.0, weight)
     else:
         weight = shown.astype(float)
     pose_state = np.where(weight > 0, gid, -1)

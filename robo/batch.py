@@ -1,0 +1,371 @@
+"""The formalism of :mod:`robo.mdp` and :mod:`robo.policies`, batched over a family.
+
+A family's realizations are solved as one MDP, their disjoint union, whose
+transition matrix is block diagonal and very sparse (one entry per pose and
+action). Global state ``g`` belongs to world ``offsets``-block ``w``. Shapes:
+``P`` is ``(A * N, N)`` sparse with row ``a * N + g`` for action ``a`` in
+state ``g``; ``r`` is ``(A, N)``; a policy on the union is ``(N, A)``.
+
+:mod:`robo.generalization` holds the plain one-at-a-time versions; the tests
+check that both agree.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+from threadpoolctl import threadpool_limits
+
+from .mdp import ACCURACY, GAMMA, check_gamma
+from .policies import EXACT_TOLERANCE, TIES
+from . import symmetry
+from .blockworld import SimulatorOptions
+from .realization import Realizations, observe
+from .rewards import RewardFunction
+
+
+@dataclass(frozen=True, eq=False)
+class UnionMDP:
+    """The disjoint union of a family's realizations."""
+
+    P: sp.csr_matrix  # (A * N, N)
+    r: np.ndarray  # (A, N)
+    offsets: np.ndarray  # (W + 1,)
+
+    @property
+    def n_states(self) -> int:
+        return self.r.shape[1]
+
+    @property
+    def n_actions(self) -> int:
+        return self.r.shape[0]
+
+    def means(self, v: np.ndarray) -> np.ndarray:
+        """Per-world mean of a union vector, shape ``(W,)``: the utilities."""
+        return np.add.reduceat(v, self.offsets[:-1]) / np.diff(self.offsets)
+
+    def backup(self, v: np.ndarray, gamma: float) -> np.ndarray:
+        """``Q[a, g] = r[a, g] + gamma * sum_g' P(g'|a, g) v[g']``."""
+        return self.r + gamma * (self.P @ v).reshape(self.r.shape)
+
+    def policy_matrix(self, policy: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
+        """``P_pi`` (sparse ``(N, N)``) and ``r_pi`` of a policy ``(N, A)`` on the union."""
+        n = self.n_states
+        weights = sp.diags(policy.T.ravel())
+        stacked = weights @ self.P
+        P_pi = sum(stacked[a * n:(a + 1) * n] for a in range(self.n_actions))
+        return P_pi.tocsr(), np.einsum("ga,ag->g", policy, self.r)
+
+
+def union(realizations: Realizations) -> UnionMDP:
+    """The union MDP of a family, built from its pose-level table in one pass."""
+    R = realizations
+    n, n_actions = R.states.size, R.successor_state.shape[-1]
+    used = R.pose_state >= 0
+    src, w = R.pose_state[used], R.weight[used]
+    mass = np.bincount(src, weights=w, minlength=n)
+    rows = (np.arange(n_actions)[None, :] * n + src[:, None]).ravel()
+    cols = R.successor_state[used].ravel()
+    P = sp.csr_matrix((np.repeat(w / mass[src], n_actions), (rows, cols)), shape=(n_actions * n, n))
+    r = np.stack([np.bincount(src, weights=w * R.reward[used][:, a], minlength=n) for a in range(n_actions)]) / mass
+    return UnionMDP(P, r, R.offsets)
+
+
+@dataclass(frozen=True, eq=False)
+class FamilySolution:
+    """Value iteration on every member at once: V*, Q* and the sweeps each member took."""
+
+    v: np.ndarray  # (N,)
+    q: np.ndarray  # (A, N)
+    iterations: np.ndarray  # (W,)
+    gamma: float
+    accuracy: float
+
+
+def value_iteration(m: UnionMDP, gamma: float = GAMMA, accuracy: float = ACCURACY,
+                    max_iterations: int = 100_000) -> FamilySolution:
+    """:func:`robo.mdp.value_iteration` on each member, all in one sweep loop.
+
+    A member stops (its values freeze) at the first sweep that changes them
+    by less than ``accuracy``, exactly as it would on its own.
+    """
+    gamma = check_gamma(gamma)
+    n_worlds = m.offsets.size - 1
+    v = np.zeros(m.n_states)
+    iterations = np.zeros(n_worlds, np.int64)
+    active = np.ones(n_worlds, bool)
+    world = np.repeat(np.arange(n_worlds), np.diff(m.offsets))
+    for k in range(1, max_iterations + 1):
+        new = m.backup(v, gamma).max(0)
+        change = np.maximum.reduceat(np.abs(new - v), m.offsets[:-1]) if m.n_states else np.zeros(0)
+        v = np.where(active[world], new, v)
+        finished = active & ~(change >= accuracy)
+        iterations[finished] = k
+        active &= ~finished
+        if not active.any():
+            return FamilySolution(v, m.backup(v, gamma), iterations, gamma, accuracy)
+    raise RuntimeError(f"value iteration did not reach accuracy {accuracy} in {max_iterations} sweeps")
+
+
+def evaluate(m: UnionMDP, policy: np.ndarray, gamma: float = GAMMA) -> np.ndarray:
+    """Exact :math:`V^\\pi` of a union policy ``(N, A)``: one sparse direct solve."""
+    P_pi, r_pi = m.policy_matrix(policy)
+    A = sp.identity(m.n_states, format="csc") - check_gamma(gamma) * P_pi.tocsc()
+    return sla.splu(A).solve(r_pi)
+
+
+def optimal_values(m: UnionMDP, gamma: float = GAMMA, accuracy: float = ACCURACY) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`robo.policies.optimal_values` on every member: V* and Q* to machine precision."""
+    q = value_iteration(m, gamma, accuracy).q
+    greedy = q.argmax(0)
+    for _ in range(10_000):
+        v = evaluate(m, np.eye(m.n_actions)[greedy], gamma)
+        q = m.backup(v, gamma)
+        scale = np.maximum.reduceat(np.abs(v), m.offsets[:-1]).clip(1.0)[_world_of(m)]
+        better = q.max(0) > v + EXACT_TOLERANCE * scale
+        if not better.any():
+            return v, q
+        greedy = np.where(better, q.argmax(0), greedy)
+    raise RuntimeError("policy iteration did not settle")
+
+
+def _world_of(m: UnionMDP) -> np.ndarray:
+    return np.repeat(np.arange(m.offsets.size - 1), np.diff(m.offsets))
+
+
+def optimal_actions(m: UnionMDP, gamma: float = GAMMA, ties: str = "exact", tolerance: float | None = None):
+    """:func:`robo.policies.optimal_actions` of every member, as a mask ``(N, A)``."""
+    if ties == "exact":
+        v, q = optimal_values(m, gamma)
+        scale = np.maximum.reduceat(np.abs(v), m.offsets[:-1]).clip(1.0)[_world_of(m)]
+        tol = (EXACT_TOLERANCE if tolerance is None else tolerance) * scale
+    elif ties == "value-iteration":
+        q = value_iteration(m, gamma).q
+        tol = ACCURACY if tolerance is None else tolerance
+    else:
+        raise ValueError(f"ties must be one of {TIES}, got {ties!r}")
+    return (q >= q.max(0) - tol).T
+
+
+def random_optimal_policies(m: UnionMDP, gamma: float = GAMMA, **ties) -> np.ndarray:
+    r""":math:`\pi^{rand*}` of every member, as a union policy ``(N, A)``."""
+    mask = optimal_actions(m, gamma, **ties).astype(float)
+    return mask / mask.sum(1, keepdims=True)
+
+
+def extend(policy: np.ndarray, realizations: Realizations) -> np.ndarray:
+    """:func:`robo.policies.extend` for every member: union policy ``(N, A)`` -> ``(W, |S|, A)``."""
+    space = realizations.space
+    out = np.full((len(realizations), space.n_states, space.n_actions), 1.0 / space.n_actions)
+    out[realizations.world_of, realizations.states] = policy
+    return out
+
+
+# --- Cross-evaluation: many policies in many worlds, exactly ----------------------------------
+#
+# For world j fix a reference policy pi_0 (per state, the row most policies share)
+# and precompute M = (I - gamma P_0)^-1, v_0 = M r_0, c = mean of M's rows and
+# (P_a M). A policy pi differs from pi_0 only in the k states D, so
+# I - gamma P_pi = (I - gamma P_0) - gamma E_D Delta, a rank-k change, and by
+# Woodbury's identity its mean value is
+#     V(pi) = c r_pi + gamma c_D B^-1 (Delta v_0 + (Delta M)_DD dr),
+#     B = I_k - gamma (Delta M)_DD,   (Delta M)_DD = sum_a coef_a (P_a M)_DD,
+# with coef = pi_D - pi_0,D and dr = coef . r_D. Random optimal policies are
+# nearly deterministic and agree on most states, so k is small (median 17 of
+# about 100 states for two blocks): a k x k solve replaces an n x n one.
+
+# Pairs are solved in batches of equal k (coarser above 32), so little padding is wasted.
+BUCKETS = tuple(sorted(set(range(33)) | set(range(36, 65, 4)) | set(range(72, 129, 8)) | set(range(144, 4097, 16))))
+BATCH_BYTES = 64 * 2 ** 20
+
+
+def _row_ids(policies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Number the distinct rows of the policies: ``rows[ids[i, s]] == policies[i, s]``."""
+    K, n, n_actions = policies.shape
+    flat = np.ascontiguousarray(policies.reshape(-1, n_actions) + 0.0)  # + 0.0 turns -0.0 into 0.0
+    keys = flat.view(np.dtype((np.void, flat.itemsize * n_actions))).ravel()
+    _, first, ids = np.unique(keys, return_index=True, return_inverse=True)
+    return flat[first], ids.reshape(K, n).astype(np.int32)
+
+
+def _mode(ids: np.ndarray) -> np.ndarray:
+    """The most common value of each column (the smallest among equals), shape ``(n,)``."""
+    srt = np.sort(ids, axis=0)
+    pos = np.arange(ids.shape[0])[:, None]
+    change = np.ones(srt.shape, bool)
+    change[1:] = srt[1:] != srt[:-1]
+    run = pos - np.maximum.accumulate(np.where(change, pos, 0), axis=0)
+    return srt[run.argmax(0), np.arange(ids.shape[1])]
+
+
+def _world_blocks(realizations: Realizations, worlds, ref: np.ndarray, types: np.ndarray, gamma: float):
+    """What every pair in the chunk's worlds shares, flattened world by world.
+
+    For row type ``u`` (a row ``types[u]`` some policy holds) and state ``s``,
+    with ``coef = types[u] - ref[s]``: ``pm[u, s, :] = sum_a coef_a (P_a M)[s, :]``,
+    ``dr[u, s] = coef . r[:, s]`` and ``dv0[u, s] = sum_a coef_a (P_a v_0)[s]``.
+    Also ``c`` (mean of M's rows) per state and ``c . r_0`` per world.
+    """
+    pm, dr, dv0, c, cr0, base = [], [], [], [], [], [0]
+    lo = 0
+    for w in worlds:
+        model = _PoseModel(realizations, w)
+        n = model.n
+        refw = ref[lo:lo + n]
+        r0 = np.einsum("sa,as->s", refw, model.r)
+        M = np.linalg.inv(np.eye(n) - gamma * model.policy_matrix(refw))
+        v0 = M @ r0
+        # sum_a ref_a (P_a M) = P_0 M = (M - I) / gamma, and P_0 v_0 = (v_0 - r_0) / gamma
+        PM = model.apply(M).reshape(types.shape[1], -1)
+        pm.append((types @ PM - ((M - np.eye(n)) / gamma).ravel()).ravel())
+        dr.append(types @ model.r - r0)
+        dv0.append(types @ model.apply(v0) - (v0 - r0) / gamma)
+        c.append(M.mean(0))
+        cr0.append(c[-1] @ r0)
+        base.append(base[-1] + pm[-1].size)
+        lo += n
+    return (np.concatenate(pm), np.concatenate(dr, 1), np.concatenate(dv0, 1), np.concatenate(c),
+            np.array(cr0), np.array(base[:-1]))
+
+
+class _PoseModel:
+    """One world's P (sparse, built straight from the pose table) and r."""
+
+    def __init__(self, realizations: Realizations, w: int):
+        R = realizations
+        lo, self.n = R.offsets[w], int(R.n_states[w])
+        p = np.flatnonzero(R.pose_state[w] >= 0)
+        src = R.pose_state[w, p] - lo
+        order = np.argsort(src, kind="stable")
+        p, self.src = p[order], src[order]
+        starts = np.searchsorted(self.src, np.arange(self.n + 1))
+        wt = R.weight[w, p]
+        self.wt = wt / np.add.reduceat(wt, starts[:-1])[self.src]  # P(pose | state)
+        self.succ = R.successor_state[w, p] - lo  # (poses, A)
+        n_actions, n_poses = self.succ.shape[1], p.size
+        indptr = (starts[None, :-1] + n_poses * np.arange(n_actions)[:, None]).ravel()
+        self.P = sp.csr_matrix((np.tile(self.wt, n_actions), self.succ.T.ravel(), np.append(indptr, n_actions * n_poses)),
+                               shape=(n_actions * self.n, self.n))  # rows a * n + s; duplicates add up
+        self.r = np.stack([np.bincount(self.src, weights=self.wt * R.reward[w, p, a], minlength=self.n)
+                           for a in range(n_actions)])
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """``P_a x`` for every action: shape ``(A, n) + x.shape[1:]``."""
+        return (self.P @ x).reshape((-1, self.n) + x.shape[1:])
+
+    def policy_matrix(self, policy: np.ndarray) -> np.ndarray:
+        """Dense ``P_pi[s, s']`` of a policy ``(n, A)``."""
+        n = self.n
+        idx = (self.src[:, None] * n + self.succ).ravel()
+        weights = (self.wt[:, None] * policy[self.src]).ravel()
+        return np.bincount(idx, weights=weights, minlength=n * n).reshape(n, n)
+
+
+def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, worlds=None,
+                    chunk_worlds: int = 32, workers: int | None = None) -> np.ndarray:
+    """``U[i, j] = V_j(policies[i])`` for policies ``(K, |S|, A)`` on the state action space.
+
+    Exact (low-rank updates, see above). ``worlds`` picks the members to
+    evaluate in (default all); the result has shape ``(K, len(worlds))``.
+    Chunks of ``chunk_worlds`` worlds run on ``workers`` threads (default:
+    one per core).
+    """
+    gamma = check_gamma(gamma)
+    policies = np.asarray(policies, float)
+    worlds = np.arange(len(realizations)) if worlds is None else np.asarray(worlds, np.int64)
+    rows, ids = _row_ids(policies)
+    chunks = [worlds[i:i + chunk_worlds] for i in range(0, worlds.size, chunk_worlds)]
+    with threadpool_limits(1), ThreadPoolExecutor(workers or os.cpu_count() or 1) as pool:
+        parts = list(pool.map(lambda ch: _cross_chunk(rows, ids, realizations, ch, gamma), chunks))
+    return np.concatenate(parts, 1) if parts else np.empty((policies.shape[0], 0))
+
+
+def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
+    K = ids.shape[0]
+    sizes = realizations.n_states[chunk]
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    codes = np.concatenate([realizations.local_states(w) for w in chunk])
+    world = np.repeat(np.arange(chunk.size), sizes)  # chunk-local world of each state
+    local = np.arange(codes.size) - offsets[world]
+    held = ids[:, codes]  # (K, n_chunk): the row each policy holds in each state
+    ref_id = _mode(held)
+    pol_i, g = np.nonzero(held != ref_id[None, :])  # sorted by policy, then state: D in increasing order
+    type_ids, kind = np.unique(held[pol_i, g], return_inverse=True)  # the row types that deviate
+    pm, dr, dv0, c, cr0, base = _world_blocks(realizations, chunk, rows[ref_id], rows[type_ids], gamma)
+
+    out = np.repeat(cr0[None, :], K, 0)  # pairs with k = 0
+    pair = pol_i * chunk.size + world[g]
+    k = np.bincount(pair, minlength=K * chunk.size)
+    start = np.concatenate([[0], np.cumsum(k)[:-1]])
+    order = np.argsort(k, kind="stable")
+    edges = np.searchsorted(k[order], BUCKETS, side="right")
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        pairs = order[lo:hi]
+        if pairs.size == 0 or k[pairs[0]] == 0:
+            continue
+        kmax = int(k[pairs[-1]])
+        step = max(1, BATCH_BYTES // (8 * kmax * kmax))
+        for b in range(0, pairs.size, step):
+            p = pairs[b:b + step]
+            t = np.arange(kmax)
+            valid = t[None, :] < k[p, None]
+            e = np.where(valid, start[p, None] + t[None, :], start[p, None])  # (P, kmax), padded
+            D, u = g[e], kind[e]
+            i, w = np.divmod(p, chunk.size)
+            n = sizes[w][:, None]
+            loc = local[D]
+            drD = np.where(valid, dr[u, D], 0.0)
+            dv0D = np.where(valid, dv0[u, D], 0.0)
+            row = np.where(valid, base[w][:, None] + (u * n + loc) * n, -1)  # padded rows read as zero
+            dm = np.where(row[:, :, None] >= 0, pm[row[:, :, None] + loc[:, None, :]], 0.0)  # (Delta M)_DD
+            y = dv0D + np.einsum("ptu,pu->pt", dm, drD)
+            dm *= -gamma
+            dm[:, t, t] += 1.0  # B = I - gamma (Delta M)_DD
+            x = np.linalg.solve(dm, y[..., None])[..., 0]
+            cD = np.where(valid, c[D], 0.0)
+            out[i, w] = cr0[w] + (cD * drD).sum(1) + gamma * (cD * x).sum(1)
+    return out
+
+
+# --- The experiment of Sects. 8 and 9 ----------------------------------------------------------
+
+def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOptions(),
+                             reward: RewardFunction = RewardFunction(), gamma: float = GAMMA,
+                             ties: str = "exact", closed_under_symmetry: bool = False,
+                             workers: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:math:`V_{\\mathbf{E}}(\\pi_i^{rand*})` for every world of a family, and its |S_E|.
+
+    Rotated worlds have identical realizations, so each rotation class is
+    observed, solved and evaluated in once and weighted by its size. When the
+    family is closed under the symmetry of the square, mirror images also
+    generalize equally well, so one policy per symmetry class is evaluated.
+    Returns ``(utility, n_states)``, each of shape ``(len(worlds),)``.
+    """
+    worlds = list(worlds)
+    rotation = symmetry.classes(worlds, range(4))
+    _, rep, weight = np.unique(rotation, return_index=True, return_counts=True)
+    realizations = observe([worlds[i] for i in rep], options, reward)
+    if closed_under_symmetry:  # one policy per class of the whole group, taken from the rotation reps
+        _, trained = np.unique(symmetry.classes([worlds[i] for i in rep]), return_index=True)
+    else:
+        trained = np.arange(rep.size)
+    sub = realizations.subset(trained)
+    policies = extend(random_optimal_policies(union(sub), gamma, ties=ties), sub)
+    U = cross_utilities(policies, realizations, gamma, workers=workers)  # (trained, rotation classes)
+    u_trained = U @ weight / weight.sum()
+    # every world takes the value of its trained representative
+    group = symmetry.classes(worlds) if closed_under_symmetry else rotation
+    value = np.empty(group.max() + 1)
+    value[group[rep[trained]]] = u_trained
+    return value[group], realizations.n_states[_class_index(rotation, rep)]
+
+
+def _class_index(labels: np.ndarray, rep: np.ndarray) -> np.ndarray:
+    """Position in ``rep`` of each element's class representative."""
+    lookup = np.empty(labels.max() + 1, np.int64)
+    lookup[labels[rep]] = np.arange(rep.size)
+    return lookup[labels]

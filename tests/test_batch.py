@@ -1,0 +1,87 @@
+"""The batched fast path agrees with the plain one-at-a-time path."""
+import numpy as np
+import pytest
+
+from robo import batch
+from robo.blockworld import World
+from robo.families import parse_family
+from robo.generalization import cross_utilities, extended_random_optimal_policies, generalization_utilities
+from robo.mdp import value_iteration
+from robo.policies import optimal_actions
+from robo.realization import observe
+from robo.symmetry import classes
+
+
+@pytest.fixture(scope="module")
+def sample():
+    rng = np.random.default_rng(2024)
+    worlds = parse_family("two-block").worlds
+    picked = rng.choice(len(worlds), 24, replace=False)
+    return observe([worlds[i] for i in picked])
+
+
+def test_value_iteration_matches_each_world_on_its_own(sample):
+    sol = batch.value_iteration(batch.union(sample))
+    for w, m in enumerate(sample):
+        res = value_iteration(m)
+        lo, hi = sample.offsets[w], sample.offsets[w + 1]
+        assert sol.iterations[w] == res.iterations
+        assert np.allclose(sol.v[lo:hi], res.v, atol=1e-12, rtol=0)
+
+
+@pytest.mark.parametrize("ties", ["exact", "value-iteration"])
+def test_optimal_actions_match(sample, ties):
+    mask = batch.optimal_actions(batch.union(sample), ties=ties)
+    for w, m in enumerate(sample):
+        assert np.array_equal(mask[sample.offsets[w]:sample.offsets[w + 1]], optimal_actions(m, ties=ties))
+
+
+def test_cross_evaluation_matches_direct_solves_on_random_pairs(sample):
+    ms = list(sample)
+    policies = extended_random_optimal_policies(ms[:12])
+    rng = np.random.default_rng(7)
+    # also a policy that is random everywhere and one far from every reference
+    policies = np.concatenate([policies, np.full((1,) + policies.shape[1:], 1 / 3),
+                               np.eye(3)[rng.integers(0, 3, policies.shape[1])][None]])
+    fast = batch.cross_utilities(policies, sample, chunk_worlds=5)
+    cols = rng.choice(len(ms), 8, replace=False)
+    slow = cross_utilities(policies, [ms[j] for j in cols])
+    assert np.abs(fast[:, cols] - slow).max() < 1e-9
+
+
+def test_chunking_and_threads_do_not_change_the_numbers(sample):
+    policies = extended_random_optimal_policies(list(sample)[:6])
+    a = batch.cross_utilities(policies, sample, chunk_worlds=1, workers=1)
+    b = batch.cross_utilities(policies, sample, chunk_worlds=64, workers=2)
+    assert np.abs(a - b).max() < 1e-11
+
+
+def test_generalization_with_symmetry_matches_plain_path_one_block():
+    family = parse_family("one-block")
+    fast, n_states = batch.generalization_utilities(family.worlds, closed_under_symmetry=True)
+    realizations = observe(family.worlds)
+    slow = generalization_utilities(realizations)
+    assert np.abs(fast - slow).max() < 1e-9
+    assert np.array_equal(n_states, realizations.n_states)
+
+
+def test_generalization_without_symmetry_on_a_random_family():
+    family = parse_family("random:3:12:5")
+    # add a rotated copy so the rotation sharing is exercised
+    from robo.symmetry import transform
+    worlds = list(family.worlds) + [transform(family.worlds[0], 1)]
+    fast, _ = batch.generalization_utilities(worlds)
+    slow = generalization_utilities(observe(worlds))
+    assert np.abs(fast - slow).max() < 1e-9
+
+
+def test_subset_keeps_each_members_realization(sample):
+    sub = sample.subset([5, 2])
+    for w, src in zip(range(2), (5, 2)):
+        assert np.array_equal(sub[w].P, sample[src].P)
+        assert np.array_equal(sub[w].states, sample[src].states)
+
+
+def test_rotated_worlds_share_a_rotation_class():
+    ws = [World(((0, 1),)), World(((1, 7),)), World(((0, 6),))]
+    assert classes(ws, range(4))[0] == classes(ws, range(4))[1]
