@@ -40,7 +40,7 @@ ACTION_TURNS = (0, -1, 1)
 LATERAL = ("turn", "sidestep")
 BUMP = ("turn", "stay")
 STATES = ("reachable", "all")
-ESTIMATE = ("reachable", "all", "visits")
+ESTIMATE = ("reachable", "all", "stationary")
 
 
 def _check_choice(name: str, value, allowed) -> None:
@@ -68,9 +68,9 @@ class SimulatorOptions:
         Which poses sharing a reading are averaged to estimate P(s'|a,s), each
         with equal weight. ``"reachable"``: the reachable poses (with
         ``states="all"``: every free pose). ``"all"``: every free pose whose
-        reading is in S_E. ``"visits"``: the poses of S_E, each weighted by
-        how many (pose, action) pairs lead to it (equal weights for a reading
-        that no move leads to). Default ``"reachable"``.
+        reading is in S_E. ``"stationary"``: the poses of S_E, each weighted by how
+        often a robot acting at random is there in the long run (equal weights
+        for a reading seen only in passing). Default ``"reachable"``.
     sensor_range
         How many cells a sensor sees. Default 5, as in the paper.
 
@@ -252,3 +252,45 @@ def decode(states, sensor_range: int = 5) -> np.ndarray:
     states = np.asarray(states, np.int64)
     base = sensor_range + 1
     return np.stack([states // base ** k % base for k in (3, 2, 1, 0)], axis=-1)
+
+
+def long_run_visits(successor: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """``visits[w, pose]``: how often a robot acting at random is in each pose in the long run.
+
+    The Cesaro limit of the pose chain under uniformly random actions, started
+    uniformly on the free poses: each closed class of the chain keeps its
+    stationary distribution, weighted by the chance of ending up in it.
+    Shape ``(W, 256)``; transient poses get 0.
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    out = np.zeros(free.shape)
+    n_actions = successor.shape[-1]
+    for w in range(free.shape[0]):
+        poses = np.flatnonzero(free[w])
+        index = np.full(N_POSES, -1)
+        index[poses] = np.arange(poses.size)
+        n = poses.size
+        T = np.zeros((n, n))
+        np.add.at(T, (np.repeat(np.arange(n), n_actions), index[successor[w, poses]].ravel()), 1.0 / n_actions)
+        _, label = connected_components(csr_matrix(T), directed=True, connection="strong")
+        leaves = np.bincount(label, weights=(T * (label[:, None] != label[None, :])).sum(1))
+        closed = np.flatnonzero(leaves == 0)
+        transient = ~np.isin(label, closed)
+        start = np.full(n, 1.0 / n)
+        limit = np.zeros(n)
+        for c in closed:
+            members = np.flatnonzero(label == c)
+            A = T[np.ix_(members, members)].T - np.eye(members.size)
+            A[-1] = 1.0  # replace one balance equation by sum(pi) = 1
+            rhs = np.zeros(members.size)
+            rhs[-1] = 1.0
+            pi = np.linalg.solve(A, rhs)
+            # chance of absorption into this class from each transient pose
+            t = np.flatnonzero(transient)
+            h = np.linalg.solve(np.eye(t.size) - T[np.ix_(t, t)], T[np.ix_(t, members)].sum(1)) if t.size else t
+            mass = start[members].sum() + start[t] @ h
+            limit[members] = mass * pi
+        out[w, poses] = limit
+    return out

@@ -5,17 +5,23 @@ The text of Sect. 3 leaves seven choices open (see :class:`SimulatorOptions`,
 literal reading (turn-and-move, bump turns, every free pose, printed
 inequalities) gives 19.750 and -4.960 for the empty world, not the printed
 19.264 and -4.473. Scoring all 192 combinations against the ten numbers
-below that depend on no missing figure picks the defaults: the one
-combination family that matches all ten at the printed precision is
+below that depend on no missing figure picks the defaults. Only six
+combinations match all ten at the printed precision, and they differ only in
+readings that coincide under the others:
 
 - ``lateral="turn"``: left/right turn 90 degrees and move;
 - ``bump="turn"``: a blocked left/right still turns;
 - ``states="reachable"``: S_E holds the readings the robot can be in after a move;
-- ``estimate="reachable"``: P averages the reachable poses sharing a reading;
 - ``inequalities="strict"``: +1 for d < -1, -1 for d > 0;
 - ``precedence="reward"``: +1 wins, as printed;
-
-with either tie rule (they agree on every one of these numbers).
+- ``estimate``: ``"reachable"`` or ``"all"``. With turn-and-move and turning
+  bumps a pose is unreachable exactly when its back sensor reads 5 and its
+  front does not, so no unreachable pose shares a reading with a reachable
+  one and the two coincide. (So would weighting poses by how many moves lead
+  into them: that count depends only on which neighbours are blocked, which
+  the sensors show.) Weighting by the long-run visits of a random walk,
+  ``"stationary"``, does not match.
+- ``ties``: any; exact ties in this blockworld are exact in floating point too.
 """
 from __future__ import annotations
 

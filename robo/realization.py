@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .blockworld import (N_POSES, SimulatorOptions, World, encode, free_poses, occupancies,
+from .blockworld import (SimulatorOptions, World, encode, free_poses, long_run_visits, occupancies,
                          reachable_poses, sensor_readings, state_action_space, step)
 from .mdp import MDP, Environment, StateActionSpace
 from .rewards import RewardFunction
@@ -142,15 +142,11 @@ def observe(worlds: Sequence[World], options: SimulatorOptions = SimulatorOption
 
     if options.estimate == "all":
         weight = known.astype(float)
-    elif options.estimate == "visits":
-        weight = np.zeros((n_worlds, N_POSES))
-        w_idx = np.broadcast_to(np.arange(n_worlds)[:, None, None], successor.shape)
-        src = np.broadcast_to(free[:, :, None], successor.shape)
-        np.add.at(weight, (w_idx[src], successor[src]), 1.0)
-        weight *= shown
-        # a reading shown only by poses nothing leads to (states="all") falls back to equal weights
+    elif options.estimate == "stationary":
+        weight = long_run_visits(successor, free) * shown
+        # a reading shown only by transient poses falls back to equal weights
         mass = np.bincount(gid[shown], weights=weight[shown], minlength=states.size)
-        weight = np.where(shown & (mass[gid] == 0), 1.0, weight)
+        weight = np.where(shown & (mass[gid] <= 0), 1.0, weight)
     else:
         weight = shown.astype(float)
     pose_state = np.where(weight > 0, gid, -1)

@@ -5,7 +5,7 @@ from hypothesis import given
 
 from conftest import worlds
 from robo.blockworld import (N_HEADINGS, SIZE, SimulatorOptions, World, decode, draw, encode, free_poses,
-                             occupancies, reachable_poses, sensor_readings, state_action_space, step)
+                             long_run_visits, occupancies, reachable_poses, sensor_readings, state_action_space, step)
 from robo.realization import observe, realize
 
 N, E, S, W = range(4)
@@ -102,7 +102,7 @@ def test_state_readings_options():
     assert realize(empty, SimulatorOptions(states="all")).n_states == 64
 
 
-@pytest.mark.parametrize("estimate", ["reachable", "all", "visits"])
+@pytest.mark.parametrize("estimate", ["reachable", "all", "stationary"])
 def test_every_estimate_gives_stochastic_rows(estimate):
     m = realize(World(((2, 2), (5, 6))), SimulatorOptions(estimate=estimate))
     assert np.allclose(m.P.sum(-1), 1)
@@ -155,3 +155,28 @@ def test_draw_shows_walls_blocks_and_robot():
     rows = text.splitlines()
     assert len(rows) == 10 and rows[0] == " ".join("#" * 10)
     assert rows[1].split()[1] == "#" and rows[2].split()[2] == ">"
+
+
+@given(worlds)
+def test_reachable_and_all_estimates_coincide_under_the_default_moves(world):
+    # why the evidence cannot pick between them (see robo.interpretations)
+    a, b = (realize(world, SimulatorOptions(estimate=e)).P for e in ("reachable", "all"))
+    assert np.array_equal(a, b)
+
+
+def test_long_run_visits_are_a_stationary_distribution():
+    world = World(((2, 2), (5, 6), (3, 3)))
+    blocks = occupancies([world])
+    succ, _ = step(blocks)
+    visits = long_run_visits(succ, free_poses(blocks))[0]
+    assert visits.sum() == pytest.approx(1.0)
+    T = np.zeros((256, 256))
+    np.add.at(T, (np.repeat(np.arange(256), 3), succ[0].ravel()), 1 / 3)
+    assert np.allclose(visits @ T, visits, atol=1e-12)
+
+
+def test_stationary_estimate_differs_from_uniform_weights():
+    world = World(((2, 2), (5, 6), (3, 3)))
+    a = realize(world).P
+    b = realize(world, SimulatorOptions(estimate="stationary")).P
+    assert np.allclose(b.sum(-1), 1) and not np.allclose(a, b)
