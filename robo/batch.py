@@ -369,3 +369,13 @@ def _class_index(labels: np.ndarray, rep: np.ndarray) -> np.ndarray:
     lookup = np.empty(labels.max() + 1, np.int64)
     lookup[labels[rep]] = np.arange(rep.size)
     return lookup[labels]
+
+
+def optimal_policies(m: UnionMDP, gamma: float = GAMMA, tie_rule: str = "first", **ties) -> np.ndarray:
+    """A deterministic optimal policy of every member (:func:`robo.policies.optimal_policy`), ``(N, A)``."""
+    from .policies import TIE_RULES
+    if tie_rule not in TIE_RULES:
+        raise ValueError(f"tie_rule must be one of {TIE_RULES}, got {tie_rule!r}")
+    mask = optimal_actions(m, gamma, **ties)
+    pick = mask.argmax(1) if tie_rule == "first" else mask.shape[1] - 1 - mask[:, ::-1].argmax(1)
+    return np.eye(mask.shape[1])[pick]

@@ -78,6 +78,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("rank", help="rank every world of a family by how well it generalizes over it")
     p.add_argument("--family", type=_family, required=True, help=FAMILY_HELP)
     _common(p)
+
+    p = sub.add_parser("reproduce", help="execute the chapters with papermill, then build the book")
+    p.add_argument("--only", action="append", metavar="STEM", help="execute only this chapter (repeatable)")
+    p.add_argument("-p", "--parameter", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
+                   help="override a parameter in every chapter that declares it (repeatable)")
+    p.add_argument("--no-build", action="store_true", help="execute only; do not build the book")
     return parser
 
 
@@ -122,7 +128,21 @@ def cmd_rank(args) -> dict:
     return out, "\n".join(lines)
 
 
-COMMANDS = {"world": cmd_world, "generalize": cmd_generalize, "rank": cmd_rank}
+def cmd_reproduce(args):
+    from .reproduce import ChapterFailed, plan, reproduce
+    overrides = dict(args.parameter)
+    if len(overrides) != len(args.parameter):
+        raise UsageError("each parameter may be set once")
+    plan(args.only, overrides)  # bad input fails here, before anything runs
+    try:
+        status = reproduce(args.only, overrides, build_book=not args.no_build)
+    except ChapterFailed as e:
+        print(f"robo: {e}", file=sys.stderr)
+        raise SystemExit(1)
+    raise SystemExit(status)
+
+
+COMMANDS = {"world": cmd_world, "generalize": cmd_generalize, "rank": cmd_rank, "reproduce": cmd_reproduce}
 
 
 def main(argv=None) -> int:

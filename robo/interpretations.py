@@ -26,6 +26,7 @@ readings that coincide under the others:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from itertools import product
 
 import numpy as np
@@ -89,12 +90,18 @@ def measure(reading: dict, gamma: float = GAMMA) -> dict:
     one = rank(parse_family("one-block"), **s, gamma=gamma)
     rounded = one.utility.round(3)
     best = one[rounded == rounded.max()]
-    two = observe(parse_family("two-block").worlds, s["options"], s["reward"]).n_states
+    two = _state_counts(reading["lateral"], reading["bump"], reading["states"])
     return {"empty_optimal": empty["optimal"], "empty_random": empty["random"],
             "one_block_min": one.utility.min(), "one_block_max": one.utility.max(),
             "one_block_n_best": len(best), "one_block_best_states": int(best.n_states.iloc[0]),
             "one_block_states_min": int(one.n_states.min()), "one_block_states_max": int(one.n_states.max()),
             "two_block_states_min": int(two.min()), "two_block_states_max": int(two.max())}
+
+
+@lru_cache(maxsize=None)
+def _state_counts(lateral: str, bump: str, states: str) -> np.ndarray:
+    """|S_E| of every two-block world; it does not depend on the other readings."""
+    return observe(parse_family("two-block").worlds, SimulatorOptions(lateral, bump, states)).n_states
 
 
 def matches(target: Target, value: float) -> bool:
@@ -112,3 +119,9 @@ def score(readings=None, gamma: float = GAMMA, progress=None) -> pd.DataFrame:
     table = pd.DataFrame(rows)
     table["default"] = np.all([table[k] == v for k, v in DEFAULTS.items()], axis=0)
     return table.sort_values("matches", ascending=False, kind="stable").reset_index(drop=True)
+
+
+def readings_table() -> pd.DataFrame:
+    """Each open reading: its default and the alternatives."""
+    return pd.DataFrame([{"reading": k, "default": DEFAULTS[k],
+                          "alternatives": ", ".join(v for v in READINGS[k] if v != DEFAULTS[k])} for k in READINGS])

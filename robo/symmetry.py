@@ -54,22 +54,23 @@ MIRROR_ACTIONS = np.array([0, 2, 1])  # forward, right, left
 
 
 def cell_sets(worlds: Sequence[World]) -> np.ndarray:
-    """Worlds as sorted cell numbers, shape ``(W, k)``; all worlds must have k blocks."""
-    sizes = {len(w.blocks) for w in worlds}
-    if len(sizes) > 1:
-        raise ValueError("cell_sets needs worlds with the same number of blocks")
-    k = sizes.pop() if sizes else 0
-    return np.array([[r * SIZE + c for r, c in w.blocks] for w in worlds], np.int64).reshape(len(worlds), k)
+    """Worlds as sorted cell numbers, shape ``(W, k)`` for the largest k; shorter rows end in 64s."""
+    k = max((len(w.blocks) for w in worlds), default=0)
+    out = np.full((len(worlds), k), SIZE * SIZE, np.int64)
+    for i, w in enumerate(worlds):
+        out[i, :len(w.blocks)] = [r * SIZE + c for r, c in w.blocks]
+    return out
 
 
 def orbit_keys(cells: np.ndarray, elements=range(N_ELEMENTS)) -> np.ndarray:
-    """For each world (rows of sorted cell numbers), a key equal exactly within orbits.
+    """For each world (rows of sorted cell numbers, padded with 64), a key equal exactly within orbits.
 
     The key is the lexicographic rank of the world's least image.
     """
     cells = np.asarray(cells, np.int64)
     n_worlds, k = cells.shape
-    images = np.sort(CELL_PERMUTATIONS[list(elements)][:, cells], axis=-1)  # (G, W, k)
+    perms = np.concatenate([CELL_PERMUTATIONS, np.full((N_ELEMENTS, 1), SIZE * SIZE)], 1)  # 64 stays 64
+    images = np.sort(perms[list(elements)][:, cells], axis=-1)  # (G, W, k)
     if k == 0:
         return np.zeros(n_worlds, np.int64)
     _, rank = np.unique(images.reshape(-1, k), axis=0, return_inverse=True)

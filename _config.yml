@@ -1,0 +1,51 @@
+# Jupyter Book 1 configuration. The book never executes notebooks: `robo reproduce` runs them with papermill.
+title: "robo: Generalization over Environments, reproduced"
+author: the robo developers
+copyright: ""
+only_build_toc_files: true
+exclude_patterns: [_build, .venv, notebooks, robo, tests, benchmarks, .pytest_cache, .hypothesis, .cache, "**.ipynb_checkpoints", README.md]
+
+execute:
+  execute_notebooks: "off"
+
+parse:
+  myst_enable_extensions: [dollarmath, amsmath, colon_fence, deflist]
+
+html:
+  use_repository_button: false
+  use_issues_button: false
+  use_edit_page_button: false
+  use_download_button: false
+  use_multitoc_numbering: false
+  extra_footer: ""
+  home_page_in_navbar: true
+  analytics: {}
+
+launch_buttons:
+  notebook_interface: classic
+  binderhub_url: ""
+  jupyterhub_url: ""
+  thebe: false
+  colab_url: ""
+
+latex:
+  latex_documents:
+    targetname: book.tex
+
+sphinx:
+  extra_extensions:
+    - sphinx-mathjax-offline
+  config:
+    nb_render_markdown_format: myst
+    nb_merge_streams: true
+    html_context:
+      default_mode: light
+    html_show_sourcelink: false
+    html_show_copyright: false
+    html_last_updated_fmt: ""
+    html_theme_options:
+      use_download_button: false
+      use_fullscreen_button: false
+      launch_buttons: {}
+      search_bar_text: "Search the book"
+    suppress_warnings: ["mystnb.unknown_mime_type"]

@@ -1,0 +1,19 @@
+format: jb-book
+root: book/intro
+parts:
+  - caption: The paper
+    chapters:
+      - file: book/formalism
+      - file: book/utility
+      - file: book/extension
+      - file: book/optimal-actions
+      - file: book/how-many-blocks
+      - file: book/one-block
+      - file: book/two-block
+  - caption: Reading the paper
+    chapters:
+      - file: book/interpretations
+      - file: book/scorecard
+  - caption: Using robo
+    chapters:
+      - file: book/rerun

@@ -1,0 +1,116 @@
+"""What a chapter notebook calls: its parameters, glued numbers, figures, tables and results.
+
+A notebook starts with ``ch = robo.chapter.open("<stem>", globals())`` right
+after its ``parameters`` cell. Then:
+
+- ``ch.glue(name, value)`` glues a number for the prose (myst-nb) and records it
+  in ``book/results/<stem>.json``;
+- ``ch.figure(fig, name)`` writes ``book/figures/<stem>/<name>.png`` and ``.svg``
+  and shows the figure with links to both;
+- ``ch.table(df, name)`` writes ``book/tables/<stem>/<name>.csv`` and shows it;
+- ``ch.save()`` (the last cell) writes the results file, atomically.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import paths
+from .blockworld import SimulatorOptions, World
+from .chapters import chapter as chapter_spec
+from .rewards import RewardFunction
+
+
+def open(stem: str, namespace: dict) -> "Chapter":  # noqa: A001 - reads like the notebook line
+    """The chapter ``stem`` with its parameters read from ``namespace`` and checked."""
+    spec = chapter_spec(stem)
+    missing = [p.name for p in spec.parameters if p.name not in namespace]
+    if missing:
+        raise ValueError(f"chapter {stem}: the parameters cell lacks {', '.join(missing)}")
+    return Chapter(stem, {p.name: p.check(namespace[p.name]) for p in spec.parameters})
+
+
+def _plain(value):
+    """Numbers and containers as plain Python, for JSON and for glue's text."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile("w", dir=path.parent, delete=False, suffix=".tmp") as f:
+        f.write(text)
+    os.replace(f.name, path)
+
+
+class Chapter:
+    def __init__(self, stem: str, params: dict):
+        self.stem = stem
+        self.params = params
+        self.results: dict = {}
+
+    @property
+    def settings(self) -> dict:
+        """The keyword arguments of :mod:`robo.experiments`: options, reward, ties and γ."""
+        p = self.params
+        options = SimulatorOptions(p["lateral"], p["bump"], p["states"], p["estimate"], p["sensor_range"])
+        reward = RewardFunction(far=p["far"], inequalities=p["inequalities"], precedence=p["precedence"])
+        return dict(options=options, reward=reward, ties=p["ties"], gamma=p["gamma"])
+
+    def world(self, name: str) -> World:
+        """The world a cells parameter names."""
+        return World.parse(self.params[name].split())
+
+    def glue(self, name: str, value, display: bool = False) -> None:
+        """Glue ``value`` under ``name`` for ``{glue:text}`` and record it as a result."""
+        from IPython.display import Markdown
+        from myst_nb import glue
+        value = _plain(value)
+        self.results[name] = value
+        # text is glued as Markdown (use {glue:md}); numbers as themselves (use {glue:text}`name:.3f`)
+        glue(name, Markdown(value) if isinstance(value, str) else value, display=display)
+
+    def note(self, key: str, text: str) -> None:
+        """Explain, for the scorecard, why the result ``key`` differs from the paper."""
+        self.results.setdefault("notes", {})[key] = text
+
+    def figure(self, fig, name: str):
+        """Save ``fig`` as PNG and SVG, then show it with links to both files."""
+        from IPython.display import Markdown, display
+        import matplotlib.pyplot as plt
+        folder = paths.figures(self.stem)
+        folder.mkdir(parents=True, exist_ok=True)
+        for ext in ("png", "svg"):
+            fig.savefig(folder / f"{name}.{ext}", dpi=150 if ext == "png" else None, bbox_inches="tight",
+                        metadata={"Date": None} if ext == "svg" else None)
+        plt.close(fig)
+        display(fig)
+        rel = f"figures/{self.stem}/{name}"
+        display(Markdown(f"Download: {{download}}`PNG <{rel}.png>` · {{download}}`SVG <{rel}.svg>`"))
+
+    def table(self, df, name: str, index: bool = False):
+        """Save ``df`` as CSV, then show it with a link to the file."""
+        from IPython.display import Markdown, display
+        folder = paths.tables(self.stem)
+        folder.mkdir(parents=True, exist_ok=True)
+        df.to_csv(folder / f"{name}.csv", index=index)
+        display(df)
+        display(Markdown(f"Download: {{download}}`CSV <tables/{self.stem}/{name}.csv>`"))
+
+    def save(self) -> Path:
+        """Write ``book/results/<stem>.json``: every glued result and the parameters."""
+        path = paths.results(self.stem)
+        write_atomic(path, json.dumps({**self.results, "parameters": _plain(self.params)}, indent=1, sort_keys=True))
+        return path

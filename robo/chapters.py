@@ -1,0 +1,185 @@
+"""The book's chapters and their parameters, declared as data.
+
+Each chapter is a notebook ``notebooks/<stem>.ipynb`` with one cell tagged
+``parameters`` holding exactly the defaults declared here (a test checks it).
+``robo reproduce -p NAME VALUE`` and :func:`robo.chapter.open` validate
+values against these declarations, so a bad value fails at once with one line.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from .blockworld import BUMP, ESTIMATE, HEADINGS, LATERAL, N_HEADINGS, SIZE, STATES, World
+from .families import FAMILY_HELP, parse_family
+from .mdp import check_gamma
+from .policies import TIE_RULES, TIES
+from .rewards import INEQUALITIES, PRECEDENCE
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A notebook parameter: its default, how text converts to it, and what is allowed."""
+
+    name: str
+    default: Any
+    convert: Callable[[Any], Any]  # raises ValueError with a one-line message
+    help: str
+
+    def check(self, value):
+        try:
+            return self.convert(value)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"parameter {self.name}: {e}") from None
+
+
+def _integer(lo: int, hi: int | None = None):
+    def convert(value):
+        allowed = f"an integer from {lo} to {hi}" if hi is not None else f"an integer >= {lo}"
+        if isinstance(value, bool):
+            raise ValueError(f"must be {allowed}, got {value!r}")
+        try:
+            number = int(value)
+            if number != float(value):
+                raise ValueError
+        except (TypeError, ValueError):
+            raise ValueError(f"must be {allowed}, got {value!r}") from None
+        if number < lo or (hi is not None and number > hi):
+            raise ValueError(f"must be {allowed}, got {value!r}")
+        return number
+    return convert
+
+
+def _choice(allowed):
+    def convert(value):
+        if value not in allowed:
+            raise ValueError(f"must be one of {', '.join(allowed)}, got {value!r}")
+        return value
+    return convert
+
+
+def _cells(value):
+    if not isinstance(value, str):
+        raise ValueError(f"must be cells written 'ROW,COL ROW,COL ...' (0..{SIZE - 1}), got {value!r}")
+    World.parse(value.split())
+    return value
+
+
+def _pose(value):
+    parts = str(value).split(",")
+    try:
+        row, col, heading = int(parts[0]), int(parts[1]), parts[2]
+        if len(parts) != 3 or heading not in HEADINGS or not (0 <= row < SIZE and 0 <= col < SIZE):
+            raise ValueError
+    except (ValueError, IndexError):
+        raise ValueError(f"must be a pose 'ROW,COL,H' with ROW, COL in 0..{SIZE - 1} and H one of "
+                         f"{', '.join(HEADINGS)}, got {value!r}") from None
+    return value
+
+
+def pose_number(value: str) -> int:
+    """``"ROW,COL,H"`` -> the pose number ``(row * 8 + col) * 4 + heading``."""
+    row, col, heading = _pose(value).split(",")
+    return (int(row) * SIZE + int(col)) * N_HEADINGS + HEADINGS.index(heading)
+
+
+def _family(value):
+    if not isinstance(value, str):
+        raise ValueError(f"must be a family ({FAMILY_HELP}), got {value!r}")
+    parse_family(value)
+    return value
+
+
+def _positive_fraction(value):
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"must be a number in (0, 1), got {value!r}") from None
+    if not 0 < x < 1:
+        raise ValueError(f"must be a number in (0, 1), got {value!r}")
+    return x
+
+
+GAMMA = Parameter("gamma", 0.95, check_gamma, "discount rate, in [0, 1)")
+SETTINGS = (
+    GAMMA,
+    Parameter("sensor_range", 5, _integer(1, SIZE), "cells a sensor sees"),
+    Parameter("far", 3, _integer(0, SIZE), "+1 when every sensor reads at most this"),
+    Parameter("lateral", "turn", _choice(LATERAL), "what left and right do"),
+    Parameter("bump", "turn", _choice(BUMP), "what a blocked move does"),
+    Parameter("states", "reachable", _choice(STATES), "which readings form S_E"),
+    Parameter("estimate", "reachable", _choice(ESTIMATE), "which poses estimate P"),
+    Parameter("inequalities", "strict", _choice(INEQUALITIES), "the reward thresholds"),
+    Parameter("precedence", "reward", _choice(PRECEDENCE), "which reward case wins"),
+    Parameter("ties", "exact", _choice(TIES), "how optimal actions are compared"),
+)
+# Stand-ins for the worlds of the lost figures (see robo.examples).
+STAND_INS = (
+    Parameter("fig2", "1,2 3,5 5,1 6,6", _cells, "the sample world of Fig. 2 (a stand-in)"),
+    Parameter("b1", "3,3", _cells, "world B1 of Fig. 3 (a stand-in)"),
+    Parameter("b2", "2,5 5,2", _cells, "world B2 of Fig. 3 (a stand-in)"),
+    Parameter("b3", "1,1 1,6 4,3 6,1 6,6", _cells, "world B3 of Fig. 3 (a stand-in)"),
+)
+
+
+@dataclass(frozen=True)
+class ChapterSpec:
+    stem: str
+    title: str
+    parameters: tuple[Parameter, ...] = field(default=())
+
+    def parameter(self, name: str) -> Parameter:
+        for p in self.parameters:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+    @property
+    def defaults(self) -> dict:
+        return {p.name: p.default for p in self.parameters}
+
+
+def _pick(*names):
+    return tuple(p for p in STAND_INS if p.name in names)
+
+
+CHAPTERS = (
+    ChapterSpec("formalism", "The formalism and the simulator (Sects. 2-3)", SETTINGS + (
+        Parameter("example", "0,4 2,0 2,5", _cells, "world of the Fig. 1 drawing"),
+        Parameter("pose", "2,4,N", _pose, "the robot's pose in the Fig. 1 drawing"),
+        Parameter("world", "2,5 5,2", _cells, "world whose states and transitions are listed"),
+    )),
+    ChapterSpec("utility", "Utility of a policy (Sect. 4, Example 1)", SETTINGS + _pick("fig2")),
+    ChapterSpec("extension", "The state action space and extension (Sect. 5, Examples 2-3)",
+                SETTINGS + _pick("b1", "b2", "b3")),
+    ChapterSpec("optimal-actions", "Random optimal policies (Sect. 6, Example 4)", SETTINGS + _pick("b1", "b2", "b3") + (
+        Parameter("family", "one-block", _family, f"family to generalize over ({FAMILY_HELP})"),
+        Parameter("tie_rule", "first", _choice(TIE_RULES), "which optimal action a deterministic π* takes"),
+    )),
+    ChapterSpec("how-many-blocks", "How many blocks? (Sect. 9.1)", SETTINGS + (
+        Parameter("max_blocks", 10, _integer(1, SIZE * SIZE - 1), "worlds have 1..max_blocks blocks"),
+        Parameter("worlds_per_count", 10, _integer(1), "random worlds per number of blocks"),
+        Parameter("runs", 30, _integer(2), "independent runs (seeds)"),
+        Parameter("seed", 0, _integer(0), "seed of the first run"),
+    )),
+    ChapterSpec("one-block", "One-block environments (Sect. 9.2)", SETTINGS),
+    ChapterSpec("two-block", "Two-block environments (Sect. 9.3)", SETTINGS),
+    ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (GAMMA,)),
+    ChapterSpec("scorecard", "Scorecard: every published number beside ours", (
+        Parameter("close", 0.01, _positive_fraction, "relative difference still called close"),
+    )),
+    ChapterSpec("rerun", "Re-running with new parameters"),
+    ChapterSpec("intro", "robo: the paper, reproduced"),  # the landing page reads the scorecard, so it runs last
+)
+_BY_STEM = {c.stem: c for c in CHAPTERS}
+
+
+def chapter(stem: str) -> ChapterSpec:
+    try:
+        return _BY_STEM[stem]
+    except KeyError:
+        raise ValueError(f"unknown chapter {stem!r}: chapters are {', '.join(_BY_STEM)}") from None
+
+
+def stems() -> tuple[str, ...]:
+    return tuple(_BY_STEM)

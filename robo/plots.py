@@ -1,0 +1,123 @@
+"""Figures: each function takes an ``ax`` (created when None) and returns it."""
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import ListedColormap
+
+from .blockworld import DIRECTIONS, HEADINGS, N_HEADINGS, SENSOR_TURNS, SENSORS, SIZE, World, occupancies, sensor_readings
+
+
+def _axes(ax, size=(4, 4)):
+    if ax is None:
+        _, ax = plt.subplots(figsize=size)
+    return ax
+
+
+def draw_world(world: World, ax=None, pose: int | None = None, sensors: bool = False, sensor_range: int = 5,
+               title: str | None = None):
+    """The 10x10 world: wall ring and blocks dark, free cells light; the robot as an arrow.
+
+    With ``sensors``, each sensor's ray is drawn and labelled with its reading.
+    """
+    ax = _axes(ax)
+    grid = np.pad(world.occupancy, 1, constant_values=True).astype(int)
+    grid[0, :] = grid[-1, :] = grid[:, 0] = grid[:, -1] = 2
+    ax.imshow(grid, cmap=ListedColormap(["#f4f1ea", "#3b6ea5", "#555555"]), vmin=0, vmax=2)
+    ax.set_xticks(np.arange(-0.5, SIZE + 2, 1), minor=True)
+    ax.set_yticks(np.arange(-0.5, SIZE + 2, 1), minor=True)
+    ax.grid(which="minor", color="white", linewidth=0.6)
+    ax.set_xticks(range(1, SIZE + 1), [str(c) for c in range(SIZE)], fontsize=7)
+    ax.set_yticks(range(1, SIZE + 1), [str(r) for r in range(SIZE)], fontsize=7)
+    ax.tick_params(which="both", length=0)
+    if pose is not None:
+        cell, heading = divmod(int(pose), N_HEADINGS)
+        r, c = divmod(cell, SIZE)
+        dr, dc = DIRECTIONS[heading]
+        ax.annotate("", xy=(c + 1 + 0.4 * dc, r + 1 + 0.4 * dr), xytext=(c + 1 - 0.4 * dc, r + 1 - 0.4 * dr),
+                    arrowprops=dict(arrowstyle="-|>", color="#c0392b", lw=2.5))
+        if sensors:
+            values = sensor_readings(occupancies([world]), sensor_range)[0, pose]
+            for name, turn, value in zip(SENSORS, SENSOR_TURNS, values):
+                d = (heading + turn) % N_HEADINGS
+                sr, sc = DIRECTIONS[d]
+                reach = sensor_range + 1 - value if value else sensor_range
+                ax.plot([c + 1 + 0.45 * sc, c + 1 + (reach - 0.5) * sc], [r + 1 + 0.45 * sr, r + 1 + (reach - 0.5) * sr],
+                        color="#e67e22", lw=1.5, ls="--")
+                ax.text(c + 1 + 0.7 * sc + 0.25 * sr, r + 1 + 0.7 * sr - 0.25 * sc, f"{name[0]}={value}",
+                        fontsize=7, color="#7f3b08", ha="center", va="center")
+    if title:
+        ax.set_title(title, fontsize=9)
+    return ax
+
+
+def checkerboard(values: np.ndarray, ax=None, title: str | None = None, label: str | None = None,
+                 fmt: str = "{:.3f}", cmap: str = "viridis", highlight=None):
+    """An 8x8 board of values, one per cell (Figs. 5 and 6); ``highlight`` cells get a frame."""
+    ax = _axes(ax, (4.6, 4))
+    values = np.asarray(values, float).reshape(SIZE, SIZE)
+    image = ax.imshow(values, cmap=cmap)
+    for (r, c), v in np.ndenumerate(values):
+        bright = (v - values.min()) > 0.6 * (values.max() - values.min() or 1)
+        ax.text(c, r, fmt.format(v), ha="center", va="center", fontsize=6, color="black" if bright else "white")
+    for r, c in (highlight or ()):
+        ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, edgecolor="#c0392b", lw=2))
+    ax.set_xticks(range(SIZE))
+    ax.set_yticks(range(SIZE))
+    ax.tick_params(labelsize=7)
+    plt.colorbar(image, ax=ax, fraction=0.046, pad=0.04, label=label)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return ax
+
+
+def blocks_curve(table, ax=None, band: str = "ci95"):
+    """Mean utility against the number of blocks: every run faint, the mean with its 95% band (Fig. 4).
+
+    ``table`` has columns ``run``, ``n_blocks`` and ``utility`` (one row per run and count).
+    """
+    ax = _axes(ax, (6, 3.6))
+    for _, run in table.groupby("run"):
+        ax.plot(run.n_blocks, run.utility, color="0.7", lw=0.6, alpha=0.6)
+    stats = table.groupby("n_blocks").utility.agg(["mean", "sem", "count"])
+    from scipy.stats import t
+    half = stats["sem"] * t.ppf(0.975, stats["count"] - 1)
+    ax.fill_between(stats.index, stats["mean"] - half, stats["mean"] + half, color="#3b6ea5", alpha=0.3,
+                    label="95% confidence band")
+    ax.plot(stats.index, stats["mean"], color="#3b6ea5", marker="o", label="mean over runs")
+    ax.set_xlabel("blocks in the training world")
+    ax.set_ylabel("utility over the family")
+    ax.set_xticks(stats.index)
+    ax.legend(fontsize=8)
+    return ax
+
+
+def utility_vs_states(table, ax=None, highlight=None, title: str | None = None):
+    """Generalization utility against |S_E|, one dot per world; ``highlight`` maps labels to row indices."""
+    ax = _axes(ax, (6, 4))
+    ax.scatter(table.n_states, table.utility, s=6, alpha=0.4, color="#3b6ea5")
+    for label, rows in (highlight or {}).items():
+        sub = table.loc[rows]
+        ax.scatter(sub.n_states, sub.utility, s=40, label=label, edgecolor="black", zorder=3)
+    ax.set_xlabel("number of states |S_E|")
+    ax.set_ylabel("utility of its random optimal policy over the family")
+    if highlight:
+        ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return ax
+
+
+def matrix(values, ax=None, title: str | None = None, xlabel: str = "", ylabel: str = "", cmap: str = "Blues"):
+    """A matrix as a heat map (for example one action's P(s'|a,s))."""
+    ax = _axes(ax, (4.5, 4))
+    image = ax.imshow(values, cmap=cmap, interpolation="nearest")
+    plt.colorbar(image, ax=ax, fraction=0.046, pad=0.04)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return ax
+
+
+HEADING_NAMES = dict(zip(HEADINGS, ("north", "east", "south", "west")))

@@ -1,0 +1,133 @@
+"""Every number the paper publishes, as data, and how ours compares.
+
+Each entry names the chapter whose results file (``book/results/<stem>.json``)
+holds our value, under which key. Entries that rest on a world whose figure is
+lost (Fig. 2, Fig. 3) are ``not-reproducible`` unless the chapter says the
+world it used is a reconstruction consistent with the paper (key
+``<figure>_reconstructed`` true in the same results file).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from . import paths
+
+STATUSES = ("exact", "close", "differs", "not-reproducible")
+FIG1_READING = (4, 2, 5, 0)  # the example reading of Fig. 1's caption
+
+
+@dataclass(frozen=True)
+class Published:
+    section: str
+    quantity: str
+    value: float
+    stem: str
+    key: str
+    decimals: int = 3
+    figure: str | None = None  # the lost figure whose world it needs
+
+
+def _table(section, stem, figure, rows):
+    return [Published(section, q, v, stem, k, 3, figure) for q, v, k in rows]
+
+
+PUBLISHED = (
+    *_table("Ex. 1", "utility", "fig2", [
+        ("V(π_rand) in the Fig. 2 world", -4.712, "fig2_random"),
+        ("V(π*) in the Fig. 2 world", 18.511, "fig2_optimal")]),
+    *_table("Ex. 2, Table (1)", "extension", "fig3", [
+        ("π1* in B1", 18.448, "table1_B1_pi1"), ("V(π1*) in B1", 18.448, "table1_B1_own"),
+        ("V(π1_rand) in B1", -6.060, "table1_B1_rand"),
+        ("π1* in B2", 15.190, "table1_B2_pi1"), ("V(π2*) in B2", 18.877, "table1_B2_own"),
+        ("V(π2_rand) in B2", -4.873, "table1_B2_rand"),
+        ("π1* in B3", 3.081, "table1_B3_pi1"), ("V(π3*) in B3", 18.951, "table1_B3_own"),
+        ("V(π3_rand) in B3", -3.678, "table1_B3_rand")]),
+    *_table("Ex. 3", "extension", "fig3", [
+        ("π2* in B2", 18.877, "example3_B2_pi2"), ("π0* in B2", 9.360, "example3_B2_pi0"),
+        ("V(π2_rand) in B2", -4.873, "example3_B2_rand"), ("π2* in B0", 19.264, "example3_B0_pi2")]),
+    *_table("Ex. 3", "extension", None, [
+        ("π0* in B0 (empty world)", 19.264, "example3_B0_pi0"), ("V(π0_rand) in B0 (empty world)", -4.473,
+                                                                  "example3_B0_rand")]),
+    *_table("Ex. 4, Table (2)", "optimal-actions", "fig3", [
+        ("π1^rand* in B1", 18.448, "table2_B1_pi1"), ("V(π1*) in B1", 18.448, "table2_B1_own"),
+        ("V(π1_rand) in B1", -6.060, "table2_B1_rand"),
+        ("π1^rand* in B2", 15.166, "table2_B2_pi1"), ("V(π2*) in B2", 18.877, "table2_B2_own"),
+        ("V(π2_rand) in B2", -4.873, "table2_B2_rand"),
+        ("π1^rand* in B3", 3.202, "table2_B3_pi1"), ("V(π3*) in B3", 18.951, "table2_B3_own"),
+        ("V(π3_rand) in B3", -3.678, "table2_B3_rand")]),
+    Published("9.1", "blocks at which the mean utility peaks", 3, "how-many-blocks", "peak_blocks", 0),
+    Published("9.2", "number of one-block worlds", 64, "one-block", "n_worlds", 0),
+    Published("9.2", "lowest utility", 13.584, "one-block", "utility_min"),
+    Published("9.2", "highest utility", 14.873, "one-block", "utility_max"),
+    Published("9.2", "number of best worlds", 8, "one-block", "n_best", 0),
+    Published("9.2", "fewest states", 65, "one-block", "states_min", 0),
+    Published("9.2", "most states", 104, "one-block", "states_max", 0),
+    Published("9.2", "states of the best world", 100, "one-block", "best_states", 0),
+    Published("9.3", "number of two-block worlds", 2016, "two-block", "n_worlds", 0),
+    Published("9.3", "worlds left using symmetries", 632, "two-block", "symmetry_classes", 0),
+    Published("9.3", "utility of the best world", 11.195, "two-block", "utility_max"),
+    Published("9.3", "utility of the worst world", 3.404, "two-block", "utility_min"),
+    Published("9.3", "fewest states", 51, "two-block", "states_min", 0),
+    Published("9.3", "most states", 143, "two-block", "states_max", 0),
+    Published("9.3", "states of the best world", 126, "two-block", "best_states", 0),
+    Published("9.3", "states of the worst world", 60, "two-block", "worst_states", 0),
+)
+
+NOTES = {
+    "fig2": "needs the world of Fig. 2, which the text does not describe",
+    "fig3": "needs the worlds of Fig. 3, which the text does not describe",
+}
+
+
+def load_results() -> dict:
+    """Every chapter's results file, by stem."""
+    out = {}
+    for path in sorted(paths.results().glob("*.json")):
+        out[path.stem] = json.loads(path.read_text())
+    return out
+
+
+def status(published: float, reproduced, decimals: int, close: float) -> str:
+    if reproduced is None or (isinstance(reproduced, float) and np.isnan(reproduced)):
+        return "not-reproducible"
+    if round(float(reproduced), decimals) == round(published, decimals):
+        return "exact"
+    if abs(reproduced - published) <= close * abs(published):
+        return "close"
+    return "differs"
+
+
+def scorecard(results: dict | None = None, close: float = 0.01) -> pd.DataFrame:
+    """One row per published number: section, quantity, published, reproduced, abs_diff, status, note.
+
+    A chapter explains a difference in its results file, under ``notes`` by key.
+    """
+    results = load_results() if results is None else results
+    rows = []
+    for p in PUBLISHED:
+        chapter = results.get(p.stem, {})
+        value = chapter.get(p.key)
+        reconstructed = p.figure is not None and chapter.get(f"{p.figure}_reconstructed", False)
+        note = chapter.get("notes", {}).get(p.key, "")
+        if p.figure is not None and not reconstructed:
+            value, note = None, NOTES[p.figure] + (f"; {note}" if note else "")
+        elif reconstructed:
+            note = "with a reconstructed world consistent with the paper" + (f"; {note}" if note else "")
+        if value is None and p.figure is None:
+            note = note or f"missing: run the {p.stem} chapter"
+        s = status(p.value, value, p.decimals, close)
+        rows.append({"section": p.section, "quantity": p.quantity, "published": p.value,
+                     "reproduced": np.nan if value is None else float(value),
+                     "abs_diff": np.nan if value is None else abs(float(value) - p.value),
+                     "status": s, "note": note})
+    return pd.DataFrame(rows)
+
+
+def totals(table: pd.DataFrame) -> pd.DataFrame:
+    """Counts by status, in the order exact, close, differs, not-reproducible."""
+    counts = table.status.value_counts()
+    return pd.DataFrame({"status": STATUSES, "count": [int(counts.get(s, 0)) for s in STATUSES]})
