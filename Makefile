@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test book clean
+.PHONY: test book browser-test clean
 
 $(STAMP): requirements.txt pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,6 +15,14 @@ $(STAMP): requirements.txt pyproject.toml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# Execute every chapter with papermill, then build _build/html (offline, warnings as errors).
+book: $(STAMP)
+	$(BIN)/robo reproduce
+
+# The browser test against the book `make book` built (it also runs on a small book inside `make test`).
+browser-test: $(STAMP)
+	ROBO_BOOK_HTML=_build/html $(BIN)/python -m pytest tests/test_browser.py
 
 clean:
 	rm -rf $(VENV) _build .pytest_cache .hypothesis

@@ -12,6 +12,7 @@ parse:
   myst_enable_extensions: [dollarmath, amsmath, colon_fence, deflist]
 
 html:
+  favicon: book/favicon.svg
   use_repository_button: false
   use_issues_button: false
   use_edit_page_button: false
@@ -33,9 +34,11 @@ latex:
     targetname: book.tex
 
 sphinx:
-  extra_extensions:
-    - sphinx-mathjax-offline
   config:
+    # Jupyter Book's defaults without sphinx_thebe and intersphinx (both reach the network),
+    # plus MathJax served from the book itself.
+    extensions: [sphinx_togglebutton, sphinx_copybutton, myst_nb, jupyter_book, sphinx_comments, sphinx_external_toc, sphinx_design,
+                 sphinx_book_theme, sphinx-mathjax-offline]
     nb_render_markdown_format: myst
     nb_merge_streams: true
     html_context:

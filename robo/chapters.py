@@ -164,7 +164,11 @@ CHAPTERS = (
     )),
     ChapterSpec("one-block", "One-block environments (Sect. 9.2)", SETTINGS),
     ChapterSpec("two-block", "Two-block environments (Sect. 9.3)", SETTINGS),
-    ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (GAMMA,)),
+    ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (
+        GAMMA,
+        Parameter("scope", "all", _choice(("all", "neighbours")),
+                  "all combinations, or only the defaults, each one change from them and the literal reading"),
+    )),
     ChapterSpec("scorecard", "Scorecard: every published number beside ours", (
         Parameter("close", 0.01, _positive_fraction, "relative difference still called close"),
     )),

@@ -75,6 +75,17 @@ def combinations():
     return [dict(zip(keys, combo)) for combo in product(*values)]
 
 
+LITERAL = {**DEFAULTS, "states": "all", "inequalities": "literal"}  # the text as printed
+
+
+def neighbourhood():
+    """The defaults, every combination one change away from them, and the literal reading."""
+    out = [dict(DEFAULTS)]
+    for key, values in READINGS.items():
+        out += [{**DEFAULTS, key: v} for v in values if v != DEFAULTS[key]]
+    return out + [dict(LITERAL)]
+
+
 def settings(reading: dict) -> dict:
     """The keyword arguments of :mod:`robo.experiments` for one combination."""
     return dict(options=SimulatorOptions(reading["lateral"], reading["bump"], reading["states"], reading["estimate"]),

@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import importlib.metadata
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -120,6 +121,7 @@ def execute(stem: str, params: dict, commit: str, versions: dict, progress: bool
 def build() -> int:
     """Jupyter Book, warnings as errors; it never executes notebooks (see ``_config.yml``)."""
     exe = Path(sys.executable).with_name("jupyter-book")
+    shutil.rmtree(paths.html(), ignore_errors=True)  # no stale pages survive
     return subprocess.run([str(exe), "build", str(paths.root()), "-W", "-n", "--keep-going"]).returncode
 
 

@@ -8,3 +8,44 @@ settings.load_profile("robo")
 
 cells = st.tuples(st.integers(0, SIZE - 1), st.integers(0, SIZE - 1))
 worlds = st.sets(cells, max_size=12).map(lambda s: World(tuple(s)))
+
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+# Small parameters, so that every chapter executes in seconds (`make test`); `make book` uses the defaults.
+SMALL = {"runs": "2", "max_blocks": "3", "worlds_per_count": "3", "scope": "neighbours"}
+
+
+def reproduce_in(root: Path, *args: str, env_extra=None) -> subprocess.CompletedProcess:
+    """Run `robo reproduce` with ROBO_ROOT=root (a copy of the book's sources)."""
+    env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(root / ".cache"), **(env_extra or {})}
+    return subprocess.run([sys.executable, "-m", "robo.cli", "reproduce", *args], cwd=root, env=env,
+                          capture_output=True, text=True)
+
+
+def book_sources(root: Path) -> Path:
+    for name in ("_config.yml", "_toc.yml"):
+        shutil.copy(REPO / name, root / name)
+    shutil.copytree(REPO / "notebooks", root / "notebooks")
+    (root / "book").mkdir(exist_ok=True)
+    for page in (REPO / "book").iterdir():  # the book's own sources, not what a build wrote there
+        if page.is_file() and page.suffix not in (".ipynb", ".csv"):
+            shutil.copy(page, root / "book" / page.name)
+    return root
+
+
+@pytest.fixture(scope="session")
+def small_book(tmp_path_factory):
+    """Every chapter executed with small parameters and the book built, in a scratch copy of the project."""
+    root = book_sources(tmp_path_factory.mktemp("book"))
+    args = [a for name, value in SMALL.items() for a in ("-p", name, value)]
+    done = reproduce_in(root, *args)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return root

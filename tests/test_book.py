@@ -1,0 +1,103 @@
+"""The chapters: parameters cells, papermill execution, results files, overrides, errors and the build."""
+import ast
+import json
+
+import nbformat
+import pytest
+
+from conftest import REPO, reproduce_in
+from robo.chapters import CHAPTERS
+from robo import experiments
+from robo.families import parse_family
+
+
+def parameters_cell(stem):
+    nb = nbformat.read(REPO / "notebooks" / f"{stem}.ipynb", as_version=4)
+    tagged = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
+    return nb, tagged
+
+
+@pytest.mark.parametrize("spec", CHAPTERS, ids=lambda c: c.stem)
+def test_each_notebook_has_one_parameters_cell_with_the_declared_defaults(spec):
+    nb, tagged = parameters_cell(spec.stem)
+    assert len(tagged) == 1
+    values = {}
+    for node in ast.parse(tagged[0].source).body:
+        assert isinstance(node, ast.Assign), "the parameters cell holds only assignments"
+        values[node.targets[0].id] = ast.literal_eval(node.value)
+    assert values == spec.defaults
+    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "notebooks are stored without outputs"
+
+
+def test_every_chapter_executed_and_wrote_its_results(small_book):
+    for spec in CHAPTERS:
+        assert (small_book / "book" / f"{spec.stem}.ipynb").exists()
+        results = json.loads((small_book / "book" / "results" / f"{spec.stem}.json").read_text())
+        assert set(results["parameters"]) == set(spec.defaults)
+    one = json.loads((small_book / "book" / "results" / "one-block.json").read_text())
+    assert round(one["utility_min"], 3) == 13.584 and round(one["utility_max"], 3) == 14.873
+    assert (small_book / "book" / "scorecard.csv").exists()
+    assert (small_book / "_build" / "html" / "index.html").exists()
+
+
+def test_figures_and_tables_are_written_for_download(small_book):
+    figures = small_book / "book" / "figures" / "one-block"
+    assert (figures / "utility.png").stat().st_size > 0 and (figures / "utility.svg").stat().st_size > 0
+    assert (small_book / "book" / "tables" / "one-block" / "ranking.csv").exists()
+    html = (small_book / "_build" / "html" / "book" / "one-block.html").read_text()
+    assert "utility.png" in html and "ranking.csv" in html
+
+
+def test_pages_carry_their_provenance(small_book):
+    nb = nbformat.read(small_book / "book" / "how-many-blocks.ipynb", as_version=4)
+    provenance = nb.cells[-1]
+    assert "provenance" in provenance.metadata.tags
+    assert "| `runs` | `2` | set |" in provenance.source and "| numpy |" in provenance.source
+
+
+def test_scorecard_lists_every_published_number(small_book):
+    import pandas as pd
+    from robo.scorecard import PUBLISHED, STATUSES
+    table = pd.read_csv(small_book / "book" / "scorecard.csv")
+    assert len(table) == len(PUBLISHED)
+    assert list(table.columns) == ["section", "quantity", "published", "reproduced", "abs_diff", "status", "note"]
+    assert set(table.status) <= set(STATUSES)
+    exact = table[table.quantity == "highest utility"]
+    assert list(exact.status) == ["exact"]
+
+
+def test_rerun_with_an_override_recomputes_that_chapter(small_book):
+    done = reproduce_in(small_book, "--only", "one-block", "-p", "gamma", "0.9", "--no-build")
+    assert done.returncode == 0, done.stderr[-2000:]
+    results = json.loads((small_book / "book" / "results" / "one-block.json").read_text())
+    expected = experiments.rank(parse_family("one-block"), gamma=0.9)
+    assert results["parameters"]["gamma"] == 0.9
+    assert results["utility_max"] == pytest.approx(expected.utility.max(), abs=1e-9)
+    assert results["utility_min"] == pytest.approx(expected.utility.min(), abs=1e-9)
+    assert round(results["utility_max"], 3) != 14.873
+
+
+@pytest.mark.parametrize("args, message", [
+    (["-p", "gamma", "1.2"], "gamma must be in [0, 1)"),
+    (["-p", "runs", "-1"], "must be an integer >= 2"),
+    (["-p", "family", "seven-block"], "unknown family"),
+    (["-p", "lateral", "diagonal"], "must be one of turn, sidestep"),
+    (["-p", "nonsense", "1"], "no chosen chapter declares parameter 'nonsense'"),
+    (["--only", "no-such-chapter"], "unknown chapter"),
+    (["-p", "gamma", "0.9", "-p", "gamma", "0.8"], "each parameter may be set once"),
+])
+def test_bad_parameters_fail_at_once_with_one_line(tmp_path, args, message):
+    done = reproduce_in(tmp_path, *args)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("robo: error:") and message in lines[0], done.stderr
+    assert not (tmp_path / "book").exists(), "nothing is written"
+
+
+def test_a_bad_parameter_inside_papermill_fails_with_a_one_line_message(tmp_path):
+    import papermill
+    with pytest.raises(papermill.PapermillExecutionError) as err:
+        papermill.execute_notebook(str(REPO / "notebooks" / "one-block.ipynb"), str(tmp_path / "out.ipynb"),
+                                   parameters={"gamma": 2.0}, kernel_name="python3", progress_bar=False, cwd=str(tmp_path))
+    assert err.value.ename == "ValueError" and "gamma must be in [0, 1)" in err.value.evalue
+    assert "\n" not in err.value.evalue
