@@ -17,3 +17,12 @@ from .policies import (extend, optimal_actions, optimal_policy, random_optimal_p
                        random_policy, restrict)
 from .realization import Realization, Realizations, observe, realize  # noqa: E402
 from .rewards import RewardFunction  # noqa: E402
+
+try:  # register robo/Blockworld-v0 when the optional extra "gym" is installed
+    import gymnasium as _gymnasium  # noqa: F401
+except ModuleNotFoundError as _missing:
+    if _missing.name != "gymnasium":
+        raise
+else:
+    from .gym_env import register as _register_gym
+    _register_gym()

@@ -1,0 +1,501 @@
+r"""Learning from experience: tabular Q-learning in one world, judged the paper's way.
+
+The paper computes its policies from the model. Here a robot learns from the
+transitions it experiences instead (:mod:`robo.sampling`, the same sampler as
+the Gymnasium env ``robo/Blockworld-v0``), and its greedy policy is then
+treated exactly like a random optimal policy: extended to the state action
+space (Sect. 5), evaluated exactly in its own world (Sect. 4) and over a
+family (Sect. 7), and used to rank training worlds (Sect. 8).
+
+Q-learning (Watkins) over the state action space, ``Q[s, a]`` of shape
+``(|S|, A)``, from ``Q = 0``: after each step ``s, a -> s'`` with reward
+``r = R(s', a, s)``,
+
+    Q(s, a) <- Q(s, a) + alpha_n (r + gamma max_a' Q(s', a') - Q(s, a)),
+
+with the two schedules of :class:`QLearningSettings`:
+
+- learning rate ``alpha_n = alpha / (1 + n)**omega``, ``n`` the earlier
+  updates of (s, a); ``omega`` in (1/2, 1] gives convergence with
+  probability one (Even-Dar and Mansour's polynomial rates), ``omega = 0`` a
+  constant rate;
+- exploration epsilon-greedy: at step ``t`` a uniformly random action with
+  probability ``epsilon_t``, otherwise a greedy one (ties at random), with
+  ``epsilon_t`` falling linearly from ``epsilon_start`` to ``epsilon_end``
+  over the first ``epsilon_fraction`` of the run and constant after.
+
+An episode lasts :data:`robo.sampling.EPISODE_STEPS` steps, like the env's
+truncation, and then the robot restarts at a random pose; a truncated step
+still bootstraps from ``s'`` (nothing terminates).
+
+The learned *greedy policy* (:func:`greedy_policy`) is uniform over the
+actions of maximal Q in every state the robot has acted in, and uniform over
+all actions elsewhere: the paper's extension, read as "unknown" = "never
+visited". Learners are seeded one by one, ``numpy.random.default_rng(seed)``,
+and many run side by side in one vectorized loop; a learner's numbers do not
+depend on which others run beside it.
+
+Run sizes. ``CHAPTER`` is the default of the book's ``learning`` chapter
+(within CI's limit); ``FULL`` the documented full run (see the constants).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from . import batch
+from .blockworld import N_POSES, SimulatorOptions, World
+from .families import Family, parse_family
+from .mdp import GAMMA, check_gamma, utility, value_iteration
+from .policies import random_optimal_policy, random_policy
+from .realization import Realizations, observe
+from .rewards import RewardFunction
+from .sampling import EPISODE_STEPS, Sampler, check_dynamics, sampler
+
+CHUNK = 2048  # steps of uniforms each learner draws at a time (part of what a seed means)
+# Stand-ins for B1, B2, B3 of Fig. 3, whose worlds are lost (the same as the book's other chapters).
+STAND_INS = {"B1": World(((3, 3),)), "B2": World(((2, 5), (5, 2))),
+             "B3": World(((1, 1), (1, 6), (4, 3), (6, 1), (6, 6)))}
+
+
+def _number(name, value, lo, hi, lo_open=False, hi_open=False, integer=False):
+    kind = "an integer" if integer else "a number"
+    span = f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
+    ok = not isinstance(value, bool) and isinstance(value, (int, np.integer) if integer else (int, float, np.number))
+    if ok:
+        ok = (value > lo if lo_open else value >= lo) and (hi is None or (value < hi if hi_open else value <= hi))
+    if not ok:
+        raise ValueError(f"{name} must be {kind} in {span}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class QLearningSettings:
+    """How a robot learns; see the module docstring for the update and schedules.
+
+    steps
+        Environment steps per learner.
+    alpha, omega
+        Learning rate ``alpha / (1 + n)**omega`` after ``n`` updates of (s, a).
+    epsilon_start, epsilon_end, epsilon_fraction
+        Exploration rate, linear from start to end over that fraction of the
+        steps, then constant.
+    episode_steps
+        Steps before the robot restarts at a random pose.
+    checkpoints
+        How many times the greedy policy is evaluated exactly for the
+        learning curve, spaced geometrically from step ``min(100, steps)`` to
+        ``steps`` (plus step 0, the random policy).
+    dynamics
+        ``"realization"`` or ``"pose"`` (:mod:`robo.sampling`).
+    """
+
+    steps: int = 50_000
+    alpha: float = 1.0
+    omega: float = 0.7
+    epsilon_start: float = 1.0
+    epsilon_end: float = 1.0
+    epsilon_fraction: float = 0.5
+    episode_steps: int = EPISODE_STEPS
+    checkpoints: int = 20
+    dynamics: str = "realization"
+
+    def __post_init__(self):
+        _number("steps", self.steps, 1, None, integer=True)
+        _number("alpha", self.alpha, 0, 1, lo_open=True)
+        _number("omega", self.omega, 0, 1)
+        _number("epsilon_start", self.epsilon_start, 0, 1)
+        _number("epsilon_end", self.epsilon_end, 0, 1)
+        _number("epsilon_fraction", self.epsilon_fraction, 0, 1, lo_open=True)
+        _number("episode_steps", self.episode_steps, 1, None, integer=True)
+        _number("checkpoints", self.checkpoints, 1, None, integer=True)
+        check_dynamics(self.dynamics)
+
+    def epsilon(self, t) -> np.ndarray:
+        """Exploration rate at steps ``t`` (0-based)."""
+        frac = np.minimum(np.asarray(t, float) / (self.epsilon_fraction * self.steps), 1.0)
+        return self.epsilon_start + (self.epsilon_end - self.epsilon_start) * frac
+
+    def learning_rate(self, n) -> np.ndarray:
+        """Learning rate of an update after ``n`` earlier updates of the same (s, a)."""
+        return self.alpha / (1.0 + np.asarray(n, float)) ** self.omega
+
+    @property
+    def checkpoint_steps(self) -> np.ndarray:
+        """Steps after which the greedy policy is evaluated, shape ``(C,)``, from 0 to ``steps``."""
+        spaced = np.geomspace(min(100, self.steps), self.steps, self.checkpoints)
+        return np.unique(np.concatenate([[0], np.round(spaced).astype(np.int64)]))
+
+
+# The default of the `learning` chapter, sized for CI, and the documented full run.
+CHAPTER = {"settings": QLearningSettings(), "seeds": tuple(range(5)), "rank_seeds": tuple(range(3))}
+FULL = {"settings": QLearningSettings(steps=400_000, checkpoints=40), "seeds": tuple(range(20)),
+        "rank_seeds": tuple(range(10))}
+
+
+def greedy_policy(q: np.ndarray, visits: np.ndarray) -> np.ndarray:
+    """The greedy policy of ``q`` ``(..., |S|, A)``: uniform over the maximal actions, uniform where unvisited."""
+    best = q == q.max(-1, keepdims=True)
+    pi = best / best.sum(-1, keepdims=True)
+    pi[visits.sum(-1) == 0] = 1.0 / q.shape[-1]
+    return pi
+
+
+@dataclass(frozen=True, eq=False)
+class QLearningResult:
+    """One learner: its world, seed and settings, what it learned and its learning curve.
+
+    ``q`` and ``visits`` are ``(|S|, A)`` over the state action space;
+    ``curve_steps`` and ``curve`` ``(C,)``: the exact utility V(pi) in the
+    training world of the greedy policy after each checkpoint's steps.
+    """
+
+    world: World
+    seed: int
+    settings: QLearningSettings
+    gamma: float
+    q: np.ndarray
+    visits: np.ndarray
+    curve_steps: np.ndarray
+    curve: np.ndarray
+
+    @property
+    def policy(self) -> np.ndarray:
+        """The extended greedy policy, shape ``(|S|, A)``."""
+        return greedy_policy(self.q, self.visits)
+
+    @property
+    def utility(self) -> float:
+        """V(pi) of the final greedy policy in the training world."""
+        return float(self.curve[-1])
+
+
+def _check_seeds(seeds) -> tuple[int, ...]:
+    seeds = tuple(seeds)
+    if not seeds or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0 for s in seeds):
+        raise ValueError(f"seeds must be a non-empty list of integers >= 0, got {seeds!r}")
+    return tuple(int(s) for s in seeds)
+
+
+def _check_worlds(worlds) -> tuple[World, ...]:
+    worlds = tuple(worlds)
+    if not worlds or not all(isinstance(w, World) for w in worlds):
+        raise ValueError("worlds must be a non-empty list of World")
+    return worlds
+
+
+def _greedy_utilities(q, visits, world_of, realizations: Realizations, gamma) -> np.ndarray:
+    """Exact V(pi) of each learner's greedy policy in its own world, shape ``(L,)``."""
+    out = np.empty(q.shape[0])
+    for w in np.unique(world_of):
+        learners = np.flatnonzero(world_of == w)
+        m = realizations[w]
+        pi = greedy_policy(q[learners][:, m.states], visits[learners][:, m.states])  # (k, n, A)
+        P_pi = np.einsum("ksa,ast->kst", pi, m.P)
+        r_pi = np.einsum("ksa,as->ks", pi, m.r)
+        v = np.linalg.solve(np.eye(m.n_states) - gamma * P_pi, r_pi[..., None])[..., 0]
+        out[learners] = v.mean(1)
+    return out
+
+
+def _learn(S: Sampler, world_of: np.ndarray, seeds: Sequence[int], settings: QLearningSettings, gamma: float):
+    """Run one learner per entry of ``world_of`` (a world of ``S``) with its seed, side by side.
+
+    Per step each learner uses six uniforms: whether to explore, three
+    keys for the action (the action of largest key among the greedy actions,
+    or among all when exploring: a uniform choice), one for the dynamics and
+    one for a restart.
+    """
+    L, A = world_of.size, S.n_actions
+    n_space = S.realizations.space.n_states
+    code = np.where(S.state >= 0, S.realizations.states[S.state], 0).ravel()  # state number of each flat pose
+    q = np.zeros((L * n_space, A))  # learner l's Q(s, .) is row l * n_space + s
+    visits = np.zeros((L * n_space, A), np.int64)
+    qf, nf = q.reshape(-1), visits.reshape(-1)
+    base = np.arange(L) * n_space
+    rngs = [np.random.default_rng(s) for s in seeds]
+    epsilon = settings.epsilon(np.arange(settings.steps))
+    rate = settings.learning_rate(np.arange(settings.steps + 1))
+    checkpoints = settings.checkpoint_steps
+    curve = np.empty((checkpoints.size, L))
+
+    def evaluate():
+        return _greedy_utilities(q.reshape(L, n_space, A), visits.reshape(L, n_space, A), world_of,
+                                 S.realizations, gamma)
+
+    c = 0
+    if checkpoints[0] == 0:
+        curve[0], c = evaluate(), 1
+    where = np.zeros(L, np.int64)
+    for t in range(settings.steps):
+        k = t % CHUNK
+        if k == 0:
+            U = np.stack([rng.random((CHUNK, 6)) for rng in rngs], 1)  # (CHUNK, L, 6)
+        u = U[k]
+        if t % settings.episode_steps == 0:
+            where = world_of * N_POSES + S.reset(world_of, u[:, 5])
+        row = base + code[where]
+        qs = q[row]  # (L, A)
+        greedy = (qs == qs.max(1, keepdims=True)) & (u[:, :1] >= epsilon[t])
+        a = (u[:, 1:4] + greedy).argmax(1)
+        where, r = S.move(where, a, u[:, 4])
+        target = r + gamma * q[base + code[where]].max(1)
+        i = row * A + a
+        n = nf[i]
+        qf[i] += rate[n] * (target - qf[i])
+        nf[i] = n + 1
+        if c < checkpoints.size and t + 1 == checkpoints[c]:
+            curve[c], c = evaluate(), c + 1
+    return q.reshape(L, n_space, A), visits.reshape(L, n_space, A), checkpoints, curve
+
+
+def learn(worlds: Sequence[World], seeds: Sequence[int], settings: QLearningSettings = QLearningSettings(),
+          options: SimulatorOptions = SimulatorOptions(), reward: RewardFunction = RewardFunction(),
+          gamma: float = GAMMA) -> list[QLearningResult]:
+    """Q-learning in every world with every seed, world-major: result ``i * len(seeds) + j`` is world i, seed j."""
+    worlds, seeds = _check_worlds(worlds), _check_seeds(seeds)
+    gamma = check_gamma(gamma)
+    if not isinstance(settings, QLearningSettings):
+        raise ValueError(f"settings must be a QLearningSettings, got {settings!r}")
+    S = sampler(observe(worlds, options, reward), settings.dynamics)
+    world_of = np.repeat(np.arange(len(worlds)), len(seeds))
+    q, visits, steps, curve = _learn(S, world_of, seeds * len(worlds), settings, gamma)
+    return [QLearningResult(worlds[w], seed, settings, gamma, q[i], visits[i], steps, curve[:, i])
+            for i, (w, seed) in enumerate(zip(world_of, seeds * len(worlds)))]
+
+
+def q_learning(world: World = World(), seed: int = 0, settings: QLearningSettings = QLearningSettings(),
+               options: SimulatorOptions = SimulatorOptions(), reward: RewardFunction = RewardFunction(),
+               gamma: float = GAMMA) -> QLearningResult:
+    """Tabular Q-learning in one world with one seed (see the module docstring)."""
+    return learn([world], [seed], settings, options, reward, gamma)[0]
+
+
+# --- The chapter's experiments ------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class LearningRun:
+    """A table from a run of learners, with what it cost."""
+
+    table: pd.DataFrame
+    learners: int
+    env_steps: int  # steps experienced by all learners together
+    seconds: float  # wall time of the whole function
+
+    @property
+    def steps_per_second(self) -> float:
+        return self.env_steps / self.seconds
+
+
+def _reference(world: World, options, reward, gamma) -> dict:
+    from .realization import realize
+    m = realize(world, options, reward)
+    return {"n_states": m.n_states, "optimal": value_iteration(m, gamma).utility,
+            "random": utility(m, random_policy(m.n_states), gamma),
+            "random_optimal_policy": random_optimal_policy(m, gamma), "mdp": m}
+
+
+def learning_curves(worlds: Mapping[str, World], seeds: Sequence[int] = CHAPTER["seeds"],
+                    settings: QLearningSettings = CHAPTER["settings"], options: SimulatorOptions = SimulatorOptions(),
+                    reward: RewardFunction = RewardFunction(), gamma: float = GAMMA) -> LearningRun:
+    """Learning curves of Q-learning in each named world over several seeds.
+
+    Table columns: ``world`` (name), ``seed``, ``step``, ``utility`` (exact
+    V(pi) of the greedy policy in that world after ``step`` steps),
+    ``optimal`` V(pi*) and ``random`` V(pi^rand) of the world.
+    """
+    start = time.perf_counter()
+    names, ws = list(worlds), _check_worlds(worlds.values())
+    seeds = _check_seeds(seeds)
+    results = learn(ws, seeds, settings, options, reward, gamma)
+    rows = []
+    for name, world in zip(names, ws):
+        ref = _reference(world, options, reward, gamma)
+        for res in results:
+            if res.world == world:
+                rows.append(pd.DataFrame({"world": name, "seed": res.seed, "step": res.curve_steps,
+                                          "utility": res.curve, "optimal": ref["optimal"], "random": ref["random"]}))
+    return LearningRun(pd.concat(rows, ignore_index=True), len(results), len(results) * settings.steps,
+                       time.perf_counter() - start)
+
+
+def steps_to_reach(curves: pd.DataFrame, fraction: float = 0.95) -> pd.DataFrame:
+    """The first checkpoint at which each learner's utility reaches ``fraction`` of V(pi*).
+
+    Takes :func:`learning_curves`' table; returns columns ``world``, ``seed``,
+    ``steps`` (NaN if never reached), plus the mean curve's ``steps`` per world
+    as seed ``"mean"``. Resolution: the spacing of the checkpoints.
+    """
+    _columns(curves, {"world", "seed", "step", "utility", "optimal"})
+    _number("fraction", fraction, 0, 1, lo_open=True)
+
+    def first(g):
+        hit = g.step[g.utility >= fraction * g.optimal]
+        return float(hit.min()) if len(hit) else np.nan
+
+    rows = [{"world": w, "seed": s, "steps": first(g)} for (w, s), g in curves.groupby(["world", "seed"], sort=False)]
+    mean = curves.groupby(["world", "step"], sort=False)[["utility", "optimal"]].mean().reset_index()
+    rows += [{"world": w, "seed": "mean", "steps": first(g)} for w, g in mean.groupby("world", sort=False)]
+    return pd.DataFrame(rows)
+
+
+def transfer(worlds: Mapping[str, World] = STAND_INS, seeds: Sequence[int] = CHAPTER["seeds"],
+             settings: QLearningSettings = CHAPTER["settings"], options: SimulatorOptions = SimulatorOptions(),
+             reward: RewardFunction = RewardFunction(), gamma: float = GAMMA) -> LearningRun:
+    """Example 2 with learned policies: learn in the first world, apply everywhere.
+
+    For each named world ``B_i`` (rows, in order; the first is the training
+    world ``B_1``): ``n_states``; ``learned``, ``learned_sd``: mean and
+    standard deviation over seeds of V_i of the policy learned in B_1;
+    ``random_optimal``: V_i(pi_1^{rand*}); ``own_learned``: mean V_i of the
+    policy learned in B_i itself; ``optimal`` V_i(pi_i^*); ``random``
+    V_i(pi_i^{rand}).
+    """
+    start = time.perf_counter()
+    names, ws = list(worlds), _check_worlds(worlds.values())
+    seeds = _check_seeds(seeds)
+    results = learn(ws, seeds, settings, options, reward, gamma)
+    realizations = observe(ws, options, reward)
+    policies = np.array([r.policy for r in results])  # (W * seeds, |S|, A)
+    first = _reference(ws[0], options, reward, gamma)
+    from .policies import extend
+    rand_star = extend(first["random_optimal_policy"], first["mdp"].environment)
+    U = batch.cross_utilities(np.concatenate([policies, rand_star[None]]), realizations, gamma)
+    k = len(seeds)
+    rows = []
+    for i, (name, world) in enumerate(zip(names, ws)):
+        ref = _reference(world, options, reward, gamma) if i else first
+        rows.append({"world": name, "n_states": ref["n_states"], "learned": U[:k, i].mean(),
+                     "learned_sd": U[:k, i].std(ddof=1) if k > 1 else np.nan, "random_optimal": U[-1, i],
+                     "own_learned": U[i * k:(i + 1) * k, i].mean(), "optimal": ref["optimal"],
+                     "random": ref["random"]})
+    return LearningRun(pd.DataFrame(rows), len(results), len(results) * settings.steps, time.perf_counter() - start)
+
+
+def rank_learned(family: Family | str = "one-block", seeds: Sequence[int] = CHAPTER["rank_seeds"],
+                 settings: QLearningSettings = CHAPTER["settings"], options: SimulatorOptions = SimulatorOptions(),
+                 reward: RewardFunction = RewardFunction(), gamma: float = GAMMA, ties: str = "exact") -> LearningRun:
+    """Sect. 9.2 with learned policies: every world of the family as training world.
+
+    Table, one row per world in family order: ``world``, ``blocks``,
+    ``n_states``; ``value_iteration``: V_E(pi^{rand*}) (the paper's
+    ranking); ``learned``, ``learned_sd``: mean and standard deviation over
+    seeds of V_E of the greedy policy learned there; ``home``: its mean
+    utility in the training world; ``optimal``: V(pi*) there;
+    ``rank_value_iteration`` and ``rank_learned`` (1 = best, ties averaged).
+    """
+    start = time.perf_counter()
+    family = parse_family(family) if isinstance(family, str) else family
+    if not isinstance(family, Family):
+        raise ValueError(f"family must be a Family or a family name, got {family!r}")
+    seeds = _check_seeds(seeds)
+    results = learn(family.worlds, seeds, settings, options, reward, gamma)
+    realizations = observe(family.worlds, options, reward)
+    U = batch.cross_utilities(np.array([r.policy for r in results]), realizations, gamma)  # (W * k, W)
+    k = len(seeds)
+    per_learner = U.mean(1).reshape(len(family), k)
+    vi, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
+                                                  family.closed_under_symmetry)
+    optimal = batch.value_iteration(batch.union(realizations), gamma)
+    table = pd.DataFrame({
+        "world": np.arange(len(family)), "blocks": [w.blocks for w in family.worlds], "n_states": n_states,
+        "value_iteration": vi, "learned": per_learner.mean(1),
+        "learned_sd": per_learner.std(1, ddof=1) if k > 1 else np.nan,
+        "home": np.array([r.utility for r in results]).reshape(len(family), k).mean(1),
+        "optimal": np.add.reduceat(optimal.v, realizations.offsets[:-1]) / realizations.n_states})
+    table["rank_value_iteration"] = table.value_iteration.rank(ascending=False)
+    table["rank_learned"] = table.learned.rank(ascending=False)
+    return LearningRun(table, len(results), len(results) * settings.steps, time.perf_counter() - start)
+
+
+def agreement(table: pd.DataFrame, k: int = 8, classes=None) -> dict:
+    """How well the learned ranking keeps the value-iteration ranking (:func:`rank_learned`'s table).
+
+    ``spearman`` and ``kendall`` (with p-values) between the two columns,
+    and ``top_k_overlap``: how many of the ``k`` best worlds by value
+    iteration are among the ``k`` best by learning (ties at the k-th place
+    of value iteration count as best). With ``classes`` (a label per world,
+    such as :func:`robo.symmetry.classes`), ``class_spearman`` compares the
+    class means, which averages the seeds' noise over equivalent worlds.
+    """
+    from scipy import stats
+    _columns(table, {"value_iteration", "learned"})
+    vi, le = table.value_iteration.to_numpy(), table.learned.to_numpy()
+    rho, p_rho = stats.spearmanr(vi, le)
+    tau, p_tau = stats.kendalltau(vi, le)
+    top_vi = set(np.flatnonzero(vi >= np.sort(vi)[::-1][k - 1] - 1e-9))
+    top_le = set(np.argsort(-le, kind="stable")[:k])
+    out = {"spearman": float(rho), "spearman_p": float(p_rho), "kendall": float(tau), "kendall_p": float(p_tau),
+           "k": k, "top_k_overlap": len(top_vi & top_le), "top_k_value_iteration": len(top_vi)}
+    if classes is not None:
+        means = table.assign(cls=np.asarray(classes)).groupby("cls")[["value_iteration", "learned"]].mean()
+        out["class_spearman"] = float(stats.spearmanr(means.value_iteration, means.learned)[0])
+        out["classes"] = len(means)
+    return out
+
+
+def _columns(table: pd.DataFrame, needed: set) -> None:
+    missing = needed - set(table.columns)
+    if missing:
+        raise ValueError(f"table lacks column(s) {', '.join(sorted(missing))}")
+
+
+# --- Plots ----------------------------------------------------------------------------------------
+
+def _axes(ax):
+    if ax is None:
+        import matplotlib.pyplot as plt
+        _, ax = plt.subplots()
+    return ax
+
+
+def plot_learning_curves(curves: pd.DataFrame, ax=None):
+    """Utility against steps (log scale, from step 100): the mean over seeds, a band from the lowest
+    to the highest seed, and V(pi*) dashed."""
+    _columns(curves, {"world", "step", "utility", "optimal"})
+    ax = _axes(ax)
+    for name, g in curves[curves.step > 0].groupby("world", sort=False):
+        stats_ = g.groupby("step").utility.agg(["mean", "min", "max"])
+        (line,) = ax.plot(stats_.index, stats_["mean"], label=str(name))
+        ax.fill_between(stats_.index, stats_["min"], stats_["max"], color=line.get_color(), alpha=0.2, lw=0)
+        ax.axhline(g.optimal.iloc[0], color=line.get_color(), ls="--", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_xlabel("steps of experience")
+    ax.set_ylabel("utility V(π) of the greedy policy")
+    ax.legend(title="world")
+    return ax
+
+
+def plot_rankings(table: pd.DataFrame, ax=None):
+    """Each training world's V_E: by value iteration (x) against learned (y, mean ± sd over seeds)."""
+    _columns(table, {"value_iteration", "learned"})
+    ax = _axes(ax)
+    sd = table["learned_sd"] if "learned_sd" in table else None
+    ax.errorbar(table.value_iteration, table.learned, yerr=sd, fmt="o", ms=4, capsize=2)
+    ax.set_xlabel("V_E(π^rand*) by value iteration")
+    ax.set_ylabel("V_E of the learned greedy policy")
+    return ax
+
+
+def plot_checkerboard(table: pd.DataFrame, column: str = "learned", ax=None):
+    """A one-block table's ``column`` on the 8x8 board, brighter is higher (as Fig. 5)."""
+    _columns(table, {"blocks", column})
+    if not all(len(b) == 1 for b in table.blocks):
+        raise ValueError("a checkerboard needs a one-block table: one block per world")
+    ax = _axes(ax)
+    grid = np.full((8, 8), np.nan)
+    for blocks, value in zip(table.blocks, table[column]):
+        grid[blocks[0]] = value
+    image = ax.imshow(grid, cmap="gray")
+    ax.figure.colorbar(image, ax=ax, label=column)
+    ax.set_xticks(range(8))
+    ax.set_yticks(range(8))
+    return ax
+
+
+__all__ = ["CHAPTER", "FULL", "STAND_INS", "LearningRun", "QLearningResult", "QLearningSettings", "agreement",
+           "greedy_policy", "learn", "learning_curves", "plot_checkerboard", "plot_learning_curves", "plot_rankings",
+           "q_learning", "rank_learned", "steps_to_reach", "transfer"]
