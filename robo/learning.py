@@ -16,9 +16,11 @@ Q-learning (Watkins) over the state action space, ``Q[s, a]`` of shape
 with the two schedules of :class:`QLearningSettings`:
 
 - learning rate ``alpha_n = alpha / (1 + n)**omega``, ``n`` the earlier
-  updates of (s, a); ``omega`` in (1/2, 1] gives convergence with
-  probability one (Even-Dar and Mansour's polynomial rates), ``omega = 0`` a
-  constant rate;
+  updates of (s, a). With ``omega`` in (1/2, 1] the rates meet the
+  Robbins-Monro conditions, so under ``dynamics="realization"`` (an MDP) Q
+  converges to Q* with probability one; Even-Dar and Mansour show ``omega < 1``
+  converges polynomially fast and ``omega = 1`` exponentially slowly in
+  1/(1 - gamma). ``omega = 0`` is a constant rate;
 - exploration epsilon-greedy: at step ``t`` a uniformly random action with
   probability ``epsilon_t``, otherwise a greedy one (ties at random), with
   ``epsilon_t`` falling linearly from ``epsilon_start`` to ``epsilon_end``
@@ -35,8 +37,26 @@ visited". Learners are seeded one by one, ``numpy.random.default_rng(seed)``,
 and many run side by side in one vectorized loop; a learner's numbers do not
 depend on which others run beside it.
 
-Run sizes. ``CHAPTER`` is the default of the book's ``learning`` chapter
-(within CI's limit); ``FULL`` the documented full run (see the constants).
+Defaults, by evidence. ``alpha = 1, omega = 0.7`` and exploration that
+never decays (``epsilon = 1``: the robot acts at random, and Q-learning,
+being off-policy, still learns the greedy policy). The paper's utility weighs
+every state of S_E alike, so the greedy policy must be right in states a
+greedy robot seldom visits. Measured over 6 seeds and 200,000 steps in the
+empty world, the stand-ins B1-B3 and a corner one-block world: decaying
+epsilon to 0.1 over half the run reached 95% of V(pi*) as fast but ended
+lower in B1 and B3; ``omega = 0.5`` ended noisier, ``omega = 1`` needed
+54,000 steps instead of 12,000 to reach 99% in B1, and a constant rate 0.1
+needed twice as many steps in B3.
+
+Run sizes. ``CHAPTER`` (the defaults of :func:`study`: 200,000 steps per
+learner, 5 seeds per world, 65 learners) is the book's ``learning`` chapter
+and runs in under a minute on 2 cores; ``FULL`` (``study(**FULL)``: 10^6
+steps, 20 seeds, 260 learners) is the documented full run, about 12 minutes.
+Most worlds need a few thousand steps to reach 95% of V(pi*) (median of 20
+seeds: empty world 200, B2 800, B1 3,700, B3 4,200), but the best one-block
+world for generalizing, block at (1, 3), has action gaps as small as 0.02:
+median 26,000 steps, slowest seed 136,000, and after 200,000 steps its seeds
+stand at 18.99 +- 0.23 against V(pi*) = 19.06.
 """
 from __future__ import annotations
 
@@ -46,13 +66,14 @@ from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+from threadpoolctl import threadpool_limits
 
-from . import batch
+from . import batch, symmetry
 from .blockworld import N_POSES, SimulatorOptions, World
 from .families import Family, parse_family
 from .mdp import GAMMA, check_gamma, utility, value_iteration
-from .policies import random_optimal_policy, random_policy
-from .realization import Realizations, observe
+from .policies import extend, random_optimal_policy, random_policy
+from .realization import observe, realize
 from .rewards import RewardFunction
 from .sampling import EPISODE_STEPS, Sampler, check_dynamics, sampler
 
@@ -64,12 +85,15 @@ STAND_INS = {"B1": World(((3, 3),)), "B2": World(((2, 5), (5, 2))),
 
 def _number(name, value, lo, hi, lo_open=False, hi_open=False, integer=False):
     kind = "an integer" if integer else "a number"
-    span = f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
+    if hi is None:
+        span = f"{'>' if lo_open else '>='} {lo}"
+    else:
+        span = f"in {'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
     ok = not isinstance(value, bool) and isinstance(value, (int, np.integer) if integer else (int, float, np.number))
     if ok:
         ok = (value > lo if lo_open else value >= lo) and (hi is None or (value < hi if hi_open else value <= hi))
     if not ok:
-        raise ValueError(f"{name} must be {kind} in {span}, got {value!r}")
+        raise ValueError(f"{name} must be {kind} {span}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -93,7 +117,7 @@ class QLearningSettings:
         ``"realization"`` or ``"pose"`` (:mod:`robo.sampling`).
     """
 
-    steps: int = 50_000
+    steps: int = 200_000
     alpha: float = 1.0
     omega: float = 0.7
     epsilon_start: float = 1.0
@@ -130,15 +154,22 @@ class QLearningSettings:
         return np.unique(np.concatenate([[0], np.round(spaced).astype(np.int64)]))
 
 
-# The default of the `learning` chapter, sized for CI, and the documented full run.
-CHAPTER = {"settings": QLearningSettings(), "seeds": tuple(range(5)), "rank_seeds": tuple(range(3))}
-FULL = {"settings": QLearningSettings(steps=400_000, checkpoints=40), "seeds": tuple(range(20)),
-        "rank_seeds": tuple(range(10))}
+# The default of the `learning` chapter, sized for CI, and the documented full run: keyword arguments of study().
+CHAPTER = {"settings": QLearningSettings(), "seeds": tuple(range(5)), "rank_seeds": tuple(range(5))}
+FULL = {"settings": QLearningSettings(steps=1_000_000, checkpoints=40), "seeds": tuple(range(20)),
+        "rank_seeds": tuple(range(20))}
 
 
-def greedy_policy(q: np.ndarray, visits: np.ndarray) -> np.ndarray:
-    """The greedy policy of ``q`` ``(..., |S|, A)``: uniform over the maximal actions, uniform where unvisited."""
-    best = q == q.max(-1, keepdims=True)
+def greedy_policy(q: np.ndarray, visits: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
+    """The greedy policy of ``q`` ``(..., |S|, A)``: uniform over the maximal actions, uniform where unvisited.
+
+    ``tolerance`` > 0 counts every action within it of the maximum as maximal,
+    the learned analogue of the random optimal policy's A*(s): learned Q values
+    almost never tie exactly, so at 0 the greedy policy breaks the ties of Q*
+    by the noise of learning.
+    """
+    _number("tolerance", tolerance, 0, None)
+    best = q >= q.max(-1, keepdims=True) - tolerance
     pi = best / best.sum(-1, keepdims=True)
     pi[visits.sum(-1) == 0] = 1.0 / q.shape[-1]
     return pi
@@ -167,6 +198,10 @@ class QLearningResult:
         """The extended greedy policy, shape ``(|S|, A)``."""
         return greedy_policy(self.q, self.visits)
 
+    def policy_within(self, tolerance: float) -> np.ndarray:
+        """The extended greedy policy with ``tolerance`` (see :func:`greedy_policy`)."""
+        return greedy_policy(self.q, self.visits, tolerance)
+
     @property
     def utility(self) -> float:
         """V(pi) of the final greedy policy in the training world."""
@@ -187,17 +222,21 @@ def _check_worlds(worlds) -> tuple[World, ...]:
     return worlds
 
 
-def _greedy_utilities(q, visits, world_of, realizations: Realizations, gamma) -> np.ndarray:
-    """Exact V(pi) of each learner's greedy policy in its own world, shape ``(L,)``."""
+def _greedy_utilities(q, visits, world_of, models, gamma) -> np.ndarray:
+    """Exact V(pi) of each learner's greedy policy in its own world, shape ``(L,)``.
+
+    ``models[w]`` is world ``w``'s :class:`robo.realization.Realization`.
+    """
     out = np.empty(q.shape[0])
-    for w in np.unique(world_of):
-        learners = np.flatnonzero(world_of == w)
-        m = realizations[w]
-        pi = greedy_policy(q[learners][:, m.states], visits[learners][:, m.states])  # (k, n, A)
-        P_pi = np.einsum("ksa,ast->kst", pi, m.P)
-        r_pi = np.einsum("ksa,as->ks", pi, m.r)
-        v = np.linalg.solve(np.eye(m.n_states) - gamma * P_pi, r_pi[..., None])[..., 0]
-        out[learners] = v.mean(1)
+    with threadpool_limits(1):  # many small solves: BLAS threads only get in each other's way
+        for w in np.unique(world_of):
+            learners = np.flatnonzero(world_of == w)
+            m = models[w]
+            pi = greedy_policy(q[learners][:, m.states], visits[learners][:, m.states])  # (k, n, A)
+            P_pi = np.einsum("ksa,ast->kst", pi, m.P)
+            r_pi = np.einsum("ksa,as->ks", pi, m.r)
+            v = np.linalg.solve(np.eye(m.n_states) - gamma * P_pi, r_pi[..., None])[..., 0]
+            out[learners] = v.mean(1)
     return out
 
 
@@ -221,10 +260,10 @@ def _learn(S: Sampler, world_of: np.ndarray, seeds: Sequence[int], settings: QLe
     rate = settings.learning_rate(np.arange(settings.steps + 1))
     checkpoints = settings.checkpoint_steps
     curve = np.empty((checkpoints.size, L))
+    models = {w: S.realizations[w] for w in np.unique(world_of)}
 
     def evaluate():
-        return _greedy_utilities(q.reshape(L, n_space, A), visits.reshape(L, n_space, A), world_of,
-                                 S.realizations, gamma)
+        return _greedy_utilities(q.reshape(L, n_space, A), visits.reshape(L, n_space, A), world_of, models, gamma)
 
     c = 0
     if checkpoints[0] == 0:
@@ -252,19 +291,34 @@ def _learn(S: Sampler, world_of: np.ndarray, seeds: Sequence[int], settings: QLe
     return q.reshape(L, n_space, A), visits.reshape(L, n_space, A), checkpoints, curve
 
 
+def _check_settings(settings) -> QLearningSettings:
+    if not isinstance(settings, QLearningSettings):
+        raise ValueError(f"settings must be a QLearningSettings, got {settings!r}")
+    return settings
+
+
+def learn_pairs(pairs: Sequence[tuple[World, int]], settings: QLearningSettings = QLearningSettings(),
+                options: SimulatorOptions = SimulatorOptions(), reward: RewardFunction = RewardFunction(),
+                gamma: float = GAMMA) -> list[QLearningResult]:
+    """Q-learning for each ``(world, seed)`` pair, all side by side; results in the order given."""
+    pairs = list(pairs)
+    worlds = _check_worlds(dict.fromkeys(w for w, _ in pairs))
+    seeds = _check_seeds(s for _, s in pairs)
+    gamma, settings = check_gamma(gamma), _check_settings(settings)
+    index = {w: i for i, w in enumerate(worlds)}
+    world_of = np.array([index[w] for w, _ in pairs])
+    S = sampler(observe(worlds, options, reward), settings.dynamics)
+    q, visits, steps, curve = _learn(S, world_of, seeds, settings, gamma)
+    return [QLearningResult(world, seed, settings, gamma, q[i], visits[i], steps, curve[:, i])
+            for i, (world, seed) in enumerate(pairs)]
+
+
 def learn(worlds: Sequence[World], seeds: Sequence[int], settings: QLearningSettings = QLearningSettings(),
           options: SimulatorOptions = SimulatorOptions(), reward: RewardFunction = RewardFunction(),
           gamma: float = GAMMA) -> list[QLearningResult]:
     """Q-learning in every world with every seed, world-major: result ``i * len(seeds) + j`` is world i, seed j."""
     worlds, seeds = _check_worlds(worlds), _check_seeds(seeds)
-    gamma = check_gamma(gamma)
-    if not isinstance(settings, QLearningSettings):
-        raise ValueError(f"settings must be a QLearningSettings, got {settings!r}")
-    S = sampler(observe(worlds, options, reward), settings.dynamics)
-    world_of = np.repeat(np.arange(len(worlds)), len(seeds))
-    q, visits, steps, curve = _learn(S, world_of, seeds * len(worlds), settings, gamma)
-    return [QLearningResult(worlds[w], seed, settings, gamma, q[i], visits[i], steps, curve[:, i])
-            for i, (w, seed) in enumerate(zip(world_of, seeds * len(worlds)))]
+    return learn_pairs([(w, s) for w in worlds for s in seeds], settings, options, reward, gamma)
 
 
 def q_learning(world: World = World(), seed: int = 0, settings: QLearningSettings = QLearningSettings(),
@@ -275,6 +329,9 @@ def q_learning(world: World = World(), seed: int = 0, settings: QLearningSetting
 
 
 # --- The chapter's experiments ------------------------------------------------------------------
+#
+# Each experiment is a function of its settings returning a LearningRun (a table and its cost);
+# `study` runs the learners of all three in one batch, which costs little more than the largest.
 
 @dataclass(frozen=True, eq=False)
 class LearningRun:
@@ -291,11 +348,31 @@ class LearningRun:
 
 
 def _reference(world: World, options, reward, gamma) -> dict:
-    from .realization import realize
     m = realize(world, options, reward)
     return {"n_states": m.n_states, "optimal": value_iteration(m, gamma).utility,
             "random": utility(m, random_policy(m.n_states), gamma),
-            "random_optimal_policy": random_optimal_policy(m, gamma), "mdp": m}
+            "random_optimal_policy": extend(random_optimal_policy(m, gamma), m.environment)}
+
+
+def _named(worlds) -> tuple[list[str], tuple[World, ...]]:
+    if not isinstance(worlds, Mapping):
+        raise ValueError("worlds must be a mapping from names to World")
+    return [str(n) for n in worlds], _check_worlds(worlds.values())
+
+
+def _curves_pairs(worlds, seeds):
+    return [(w, s) for w in _named(worlds)[1] for s in _check_seeds(seeds)]
+
+
+def _curves_table(found, worlds, seeds, options, reward, gamma) -> pd.DataFrame:
+    parts = []
+    for name, world in zip(*_named(worlds)):
+        ref = _reference(world, options, reward, gamma)
+        for seed in seeds:
+            res = found[world, seed]
+            parts.append(pd.DataFrame({"world": name, "seed": seed, "step": res.curve_steps, "utility": res.curve,
+                                       "optimal": ref["optimal"], "random": ref["random"]}))
+    return pd.concat(parts, ignore_index=True)
 
 
 def learning_curves(worlds: Mapping[str, World], seeds: Sequence[int] = CHAPTER["seeds"],
@@ -307,19 +384,15 @@ def learning_curves(worlds: Mapping[str, World], seeds: Sequence[int] = CHAPTER[
     V(pi) of the greedy policy in that world after ``step`` steps),
     ``optimal`` V(pi*) and ``random`` V(pi^rand) of the world.
     """
+    return _single(lambda found: _curves_table(found, worlds, seeds, options, reward, gamma),
+                   _curves_pairs(worlds, seeds), settings, options, reward, gamma)
+
+
+def _single(tabulate, pairs, settings, options, reward, gamma) -> LearningRun:
     start = time.perf_counter()
-    names, ws = list(worlds), _check_worlds(worlds.values())
-    seeds = _check_seeds(seeds)
-    results = learn(ws, seeds, settings, options, reward, gamma)
-    rows = []
-    for name, world in zip(names, ws):
-        ref = _reference(world, options, reward, gamma)
-        for res in results:
-            if res.world == world:
-                rows.append(pd.DataFrame({"world": name, "seed": res.seed, "step": res.curve_steps,
-                                          "utility": res.curve, "optimal": ref["optimal"], "random": ref["random"]}))
-    return LearningRun(pd.concat(rows, ignore_index=True), len(results), len(results) * settings.steps,
-                       time.perf_counter() - start)
+    results = learn_pairs(pairs, settings, options, reward, gamma)
+    table = tabulate({(r.world, r.seed): r for r in results})
+    return LearningRun(table, len(results), len(results) * settings.steps, time.perf_counter() - start)
 
 
 def steps_to_reach(curves: pd.DataFrame, fraction: float = 0.95) -> pd.DataFrame:
@@ -342,9 +415,25 @@ def steps_to_reach(curves: pd.DataFrame, fraction: float = 0.95) -> pd.DataFrame
     return pd.DataFrame(rows)
 
 
+def _transfer_table(found, worlds, seeds, options, reward, gamma, tolerance) -> pd.DataFrame:
+    names, ws = _named(worlds)
+    realizations = observe(ws, options, reward)
+    refs = [_reference(w, options, reward, gamma) for w in ws]
+    policies = [found[w, s].policy_within(tolerance) for w in ws for s in seeds]  # world-major
+    U = batch.cross_utilities(np.array(policies + [refs[0]["random_optimal_policy"]]), realizations, gamma)
+    k = len(seeds)
+    rows = []
+    for i, (name, ref) in enumerate(zip(names, refs)):
+        rows.append({"world": name, "n_states": ref["n_states"], "learned": U[:k, i].mean(),
+                     "learned_sd": U[:k, i].std(ddof=1) if k > 1 else np.nan, "random_optimal": U[-1, i],
+                     "own_learned": U[i * k:(i + 1) * k, i].mean(), "optimal": ref["optimal"],
+                     "random": ref["random"]})
+    return pd.DataFrame(rows)
+
+
 def transfer(worlds: Mapping[str, World] = STAND_INS, seeds: Sequence[int] = CHAPTER["seeds"],
              settings: QLearningSettings = CHAPTER["settings"], options: SimulatorOptions = SimulatorOptions(),
-             reward: RewardFunction = RewardFunction(), gamma: float = GAMMA) -> LearningRun:
+             reward: RewardFunction = RewardFunction(), gamma: float = GAMMA, tolerance: float = 0.0) -> LearningRun:
     """Example 2 with learned policies: learn in the first world, apply everywhere.
 
     For each named world ``B_i`` (rows, in order; the first is the training
@@ -352,32 +441,65 @@ def transfer(worlds: Mapping[str, World] = STAND_INS, seeds: Sequence[int] = CHA
     standard deviation over seeds of V_i of the policy learned in B_1;
     ``random_optimal``: V_i(pi_1^{rand*}); ``own_learned``: mean V_i of the
     policy learned in B_i itself; ``optimal`` V_i(pi_i^*); ``random``
-    V_i(pi_i^{rand}).
+    V_i(pi_i^{rand}). The learned policies are greedy within ``tolerance``
+    (:func:`greedy_policy`).
     """
-    start = time.perf_counter()
-    names, ws = list(worlds), _check_worlds(worlds.values())
     seeds = _check_seeds(seeds)
-    results = learn(ws, seeds, settings, options, reward, gamma)
-    realizations = observe(ws, options, reward)
-    policies = np.array([r.policy for r in results])  # (W * seeds, |S|, A)
-    first = _reference(ws[0], options, reward, gamma)
-    from .policies import extend
-    rand_star = extend(first["random_optimal_policy"], first["mdp"].environment)
-    U = batch.cross_utilities(np.concatenate([policies, rand_star[None]]), realizations, gamma)
+    return _single(lambda found: _transfer_table(found, worlds, seeds, options, reward, gamma, tolerance),
+                   _curves_pairs(worlds, seeds), settings, options, reward, gamma)
+
+
+def _family(family) -> Family:
+    family = parse_family(family) if isinstance(family, str) else family
+    if not isinstance(family, Family):
+        raise ValueError(f"family must be a Family or a family name, got {family!r}")
+    return family
+
+
+def _trained(family: Family, by_class: bool):
+    """Labels, the worlds learned in, and which of them stands for each world."""
+    worlds = family.worlds
+    label = symmetry.classes(worlds) if family.closed_under_symmetry else np.arange(len(worlds))
+    if by_class:
+        _, trained, member_of = np.unique(label, return_index=True, return_inverse=True)
+    else:
+        trained, member_of = np.arange(len(worlds)), np.arange(len(worlds))
+    return label, trained, member_of
+
+
+def _rank_pairs(family, seeds, by_class):
+    _, trained, _ = _trained(family, by_class)
+    return [(family.worlds[i], s) for i in trained for s in _check_seeds(seeds)]
+
+
+def _rank_table(found, family, seeds, options, reward, gamma, ties, tolerance, by_class) -> pd.DataFrame:
+    worlds = family.worlds
+    label, trained, member_of = _trained(family, by_class)
+    realizations = observe(worlds, options, reward)
+    results = [found[worlds[i], s] for i in trained for s in seeds]
+    U = batch.cross_utilities(np.array([r.policy_within(tolerance) for r in results]), realizations, gamma)
     k = len(seeds)
-    rows = []
-    for i, (name, world) in enumerate(zip(names, ws)):
-        ref = _reference(world, options, reward, gamma) if i else first
-        rows.append({"world": name, "n_states": ref["n_states"], "learned": U[:k, i].mean(),
-                     "learned_sd": U[:k, i].std(ddof=1) if k > 1 else np.nan, "random_optimal": U[-1, i],
-                     "own_learned": U[i * k:(i + 1) * k, i].mean(), "optimal": ref["optimal"],
-                     "random": ref["random"]})
-    return LearningRun(pd.DataFrame(rows), len(results), len(results) * settings.steps, time.perf_counter() - start)
+    per_learner = U.mean(1).reshape(trained.size, k)[member_of]  # (W, k)
+    home = np.array([r.utility for r in results]).reshape(trained.size, k).mean(1)[member_of]
+    vi, n_states = batch.generalization_utilities(worlds, options, reward, gamma, ties,
+                                                  family.closed_under_symmetry)
+    optimal = batch.value_iteration(batch.union(realizations), gamma)
+    table = pd.DataFrame({
+        "world": np.arange(len(worlds)), "blocks": [w.blocks for w in worlds], "n_states": n_states,
+        "value_iteration": vi, "learned": per_learner.mean(1),
+        "learned_sd": per_learner.std(1, ddof=1) if k > 1 else np.nan, "home": home,
+        "optimal": np.add.reduceat(optimal.v, realizations.offsets[:-1]) / realizations.n_states})
+    table["rank_value_iteration"] = table.value_iteration.rank(ascending=False)
+    table["rank_learned"] = table.learned.rank(ascending=False)
+    if family.closed_under_symmetry:
+        table["symmetry_class"] = label
+    return table
 
 
 def rank_learned(family: Family | str = "one-block", seeds: Sequence[int] = CHAPTER["rank_seeds"],
                  settings: QLearningSettings = CHAPTER["settings"], options: SimulatorOptions = SimulatorOptions(),
-                 reward: RewardFunction = RewardFunction(), gamma: float = GAMMA, ties: str = "exact") -> LearningRun:
+                 reward: RewardFunction = RewardFunction(), gamma: float = GAMMA, ties: str = "exact",
+                 tolerance: float = 0.0, by_class: bool = True) -> LearningRun:
     """Sect. 9.2 with learned policies: every world of the family as training world.
 
     Table, one row per world in family order: ``world``, ``blocks``,
@@ -385,44 +507,77 @@ def rank_learned(family: Family | str = "one-block", seeds: Sequence[int] = CHAP
     ranking); ``learned``, ``learned_sd``: mean and standard deviation over
     seeds of V_E of the greedy policy learned there; ``home``: its mean
     utility in the training world; ``optimal``: V(pi*) there;
-    ``rank_value_iteration`` and ``rank_learned`` (1 = best, ties averaged).
+    ``rank_value_iteration`` and ``rank_learned`` (1 = best, ties averaged);
+    and, for a family closed under the symmetry of the square,
+    ``symmetry_class``. The learned policies are greedy within ``tolerance``
+    (:func:`greedy_policy`); ``ties`` is how the random optimal policies
+    compare actions.
+
+    ``by_class`` (default): in a family closed under symmetry, learn in one
+    world per symmetry class and give every member its class's numbers. A
+    learner in a rotated or mirrored world is the same learner in law (its
+    uniforms are exchangeable, left and right alike), so this spends the
+    budget on seeds instead of on equivalent worlds. ``by_class=False``
+    learns in every world.
+    """
+    family, seeds = _family(family), _check_seeds(seeds)
+    return _single(lambda found: _rank_table(found, family, seeds, options, reward, gamma, ties, tolerance, by_class),
+                   _rank_pairs(family, seeds, by_class), settings, options, reward, gamma)
+
+
+@dataclass(frozen=True, eq=False)
+class Study:
+    """The chapter's three experiments from one batch of learners, and what the batch cost."""
+
+    curves: pd.DataFrame  # learning_curves' table
+    transfer: pd.DataFrame  # transfer's table
+    ranking: pd.DataFrame  # rank_learned's table
+    learners: int
+    env_steps: int
+    seconds: float
+
+    @property
+    def steps_per_second(self) -> float:
+        return self.env_steps / self.seconds
+
+
+def study(curve_worlds: Mapping[str, World] | None = None, transfer_worlds: Mapping[str, World] = STAND_INS,
+          family: Family | str = "one-block", seeds: Sequence[int] = CHAPTER["seeds"],
+          rank_seeds: Sequence[int] = CHAPTER["rank_seeds"], settings: QLearningSettings = CHAPTER["settings"],
+          options: SimulatorOptions = SimulatorOptions(), reward: RewardFunction = RewardFunction(),
+          gamma: float = GAMMA, ties: str = "exact", tolerance: float = 0.0, by_class: bool = True) -> Study:
+    """:func:`learning_curves` (default worlds: the empty world and the stand-ins), :func:`transfer`
+    and :func:`rank_learned` with these arguments, their learners run once, side by side.
+
+    The tables equal those of the three functions called one by one (a
+    learner does not depend on the others beside it).
     """
     start = time.perf_counter()
-    family = parse_family(family) if isinstance(family, str) else family
-    if not isinstance(family, Family):
-        raise ValueError(f"family must be a Family or a family name, got {family!r}")
-    seeds = _check_seeds(seeds)
-    results = learn(family.worlds, seeds, settings, options, reward, gamma)
-    realizations = observe(family.worlds, options, reward)
-    U = batch.cross_utilities(np.array([r.policy for r in results]), realizations, gamma)  # (W * k, W)
-    k = len(seeds)
-    per_learner = U.mean(1).reshape(len(family), k)
-    vi, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
-                                                  family.closed_under_symmetry)
-    optimal = batch.value_iteration(batch.union(realizations), gamma)
-    table = pd.DataFrame({
-        "world": np.arange(len(family)), "blocks": [w.blocks for w in family.worlds], "n_states": n_states,
-        "value_iteration": vi, "learned": per_learner.mean(1),
-        "learned_sd": per_learner.std(1, ddof=1) if k > 1 else np.nan,
-        "home": np.array([r.utility for r in results]).reshape(len(family), k).mean(1),
-        "optimal": np.add.reduceat(optimal.v, realizations.offsets[:-1]) / realizations.n_states})
-    table["rank_value_iteration"] = table.value_iteration.rank(ascending=False)
-    table["rank_learned"] = table.learned.rank(ascending=False)
-    return LearningRun(table, len(results), len(results) * settings.steps, time.perf_counter() - start)
+    curve_worlds = {"empty": World(), **STAND_INS} if curve_worlds is None else curve_worlds
+    family, seeds, rank_seeds = _family(family), _check_seeds(seeds), _check_seeds(rank_seeds)
+    pairs = list(dict.fromkeys(_curves_pairs(curve_worlds, seeds) + _curves_pairs(transfer_worlds, seeds)
+                               + _rank_pairs(family, rank_seeds, by_class)))
+    results = learn_pairs(pairs, settings, options, reward, gamma)
+    found = {(r.world, r.seed): r for r in results}
+    return Study(_curves_table(found, curve_worlds, seeds, options, reward, gamma),
+                 _transfer_table(found, transfer_worlds, seeds, options, reward, gamma, tolerance),
+                 _rank_table(found, family, rank_seeds, options, reward, gamma, ties, tolerance, by_class),
+                 len(results), len(results) * settings.steps, time.perf_counter() - start)
 
 
-def agreement(table: pd.DataFrame, k: int = 8, classes=None) -> dict:
+def agreement(table: pd.DataFrame, k: int = 8) -> dict:
     """How well the learned ranking keeps the value-iteration ranking (:func:`rank_learned`'s table).
 
-    ``spearman`` and ``kendall`` (with p-values) between the two columns,
-    and ``top_k_overlap``: how many of the ``k`` best worlds by value
-    iteration are among the ``k`` best by learning (ties at the k-th place
-    of value iteration count as best). With ``classes`` (a label per world,
-    such as :func:`robo.symmetry.classes`), ``class_spearman`` compares the
-    class means, which averages the seeds' noise over equivalent worlds.
+    ``spearman`` and ``kendall`` (with p-values) between the two columns over
+    the worlds, and ``top_k_overlap``: how many of the ``k`` best worlds by
+    learning are among the best by value iteration, these being the ``k``
+    best and every world tied with the k-th (``top_k_value_iteration`` of
+    them). With a ``symmetry_class`` column, ``class_spearman`` compares the
+    class means, one number per class (``classes`` of them).
     """
     from scipy import stats
     _columns(table, {"value_iteration", "learned"})
+    _number("k", k, 1, len(table), integer=True)
     vi, le = table.value_iteration.to_numpy(), table.learned.to_numpy()
     rho, p_rho = stats.spearmanr(vi, le)
     tau, p_tau = stats.kendalltau(vi, le)
@@ -430,8 +585,8 @@ def agreement(table: pd.DataFrame, k: int = 8, classes=None) -> dict:
     top_le = set(np.argsort(-le, kind="stable")[:k])
     out = {"spearman": float(rho), "spearman_p": float(p_rho), "kendall": float(tau), "kendall_p": float(p_tau),
            "k": k, "top_k_overlap": len(top_vi & top_le), "top_k_value_iteration": len(top_vi)}
-    if classes is not None:
-        means = table.assign(cls=np.asarray(classes)).groupby("cls")[["value_iteration", "learned"]].mean()
+    if "symmetry_class" in table:
+        means = table.groupby("symmetry_class")[["value_iteration", "learned"]].mean()
         out["class_spearman"] = float(stats.spearmanr(means.value_iteration, means.learned)[0])
         out["classes"] = len(means)
     return out
@@ -496,6 +651,6 @@ def plot_checkerboard(table: pd.DataFrame, column: str = "learned", ax=None):
     return ax
 
 
-__all__ = ["CHAPTER", "FULL", "STAND_INS", "LearningRun", "QLearningResult", "QLearningSettings", "agreement",
-           "greedy_policy", "learn", "learning_curves", "plot_checkerboard", "plot_learning_curves", "plot_rankings",
-           "q_learning", "rank_learned", "steps_to_reach", "transfer"]
+__all__ = ["CHAPTER", "FULL", "STAND_INS", "LearningRun", "QLearningResult", "QLearningSettings", "Study", "agreement",
+           "greedy_policy", "learn", "learn_pairs", "learning_curves", "plot_checkerboard", "plot_learning_curves",
+           "plot_rankings", "q_learning", "rank_learned", "steps_to_reach", "study", "transfer"]

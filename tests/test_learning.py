@@ -13,7 +13,7 @@ from robo.families import Family, parse_family  # noqa: E402
 from robo.generalization import family_utility  # noqa: E402
 from robo.learning import (STAND_INS, QLearningSettings, agreement, greedy_policy, learn, learning_curves,  # noqa: E402
                            plot_checkerboard, plot_learning_curves, plot_rankings, q_learning, rank_learned,
-                           steps_to_reach, transfer)
+                           steps_to_reach, study, transfer)
 from robo.realization import realize  # noqa: E402
 from robo.symmetry import classes  # noqa: E402
 
@@ -62,6 +62,10 @@ def test_greedy_policy_is_uniform_over_ties_and_where_unvisited():
     visits = np.array([[1, 1, 1], [0, 0, 0], [0, 4, 0]])
     pi = greedy_policy(q, visits)
     assert np.allclose(pi, [[0, 0.5, 0.5], [1 / 3] * 3, [0, 1, 0]])
+    wide = greedy_policy(q, visits, tolerance=1.5)  # 0.5 is within 1.5 of 2.0, -1.0 is not
+    assert np.allclose(wide[2], [0, 0.5, 0.5]) and np.allclose(wide[0], pi[0])
+    with pytest.raises(ValueError, match="tolerance must be a number >= 0"):
+        greedy_policy(q, visits, tolerance=-1)
 
 
 def test_schedules():
@@ -79,7 +83,7 @@ def test_exploration_schedule_changes_what_is_visited():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"steps": 0}, "steps must be an integer"),
+    ({"steps": 0}, "steps must be an integer >= 1"),
     ({"steps": 10.0}, "steps must be an integer"),
     ({"alpha": 0}, "alpha must be a number in \\(0, 1\\]"),
     ({"omega": 1.5}, "omega must be"),
@@ -157,12 +161,23 @@ def test_rank_learned_matches_the_plain_family_utility():
 def test_agreement_on_identical_and_reversed_rankings():
     family = parse_family("one-block")
     vi = np.sin(np.arange(64))
-    table = pd.DataFrame({"value_iteration": vi, "learned": vi})
-    same = agreement(table, k=8, classes=classes(family.worlds))
+    table = pd.DataFrame({"value_iteration": vi, "learned": vi, "symmetry_class": classes(family.worlds)})
+    same = agreement(table, k=8)
     assert same["spearman"] == pytest.approx(1.0) and same["top_k_overlap"] == 8
     assert same["class_spearman"] == pytest.approx(1.0) and same["classes"] == 10
     flipped = agreement(table.assign(learned=-vi), k=8)
     assert flipped["spearman"] == pytest.approx(-1.0) and flipped["top_k_overlap"] == 0
+    with pytest.raises(ValueError, match="k must be an integer in"):
+        agreement(table, k=0)
+
+
+def test_rank_learned_by_class_gives_each_member_its_class_numbers():
+    run = rank_learned("one-block", seeds=[0], settings=QLearningSettings(steps=500, checkpoints=1))
+    t = run.table
+    assert run.learners == 10  # the ten symmetry classes of one-block worlds
+    assert t.groupby("symmetry_class").learned.nunique().eq(1).all()
+    assert t.groupby("symmetry_class").value_iteration.nunique().eq(1).all()
+    assert t.learned.nunique() == 10
 
 
 def test_plots_return_axes(curves):
@@ -174,3 +189,13 @@ def test_plots_return_axes(curves):
     assert ax.images[0].get_array()[7, 7] == 63
     with pytest.raises(ValueError, match="one-block"):
         plot_checkerboard(table.assign(blocks=[((0, 0), (1, 1))] * 64))
+
+
+def test_study_equals_the_three_experiments_run_one_by_one():
+    family = Family("random:1:2:3", parse_family("random:1:2:3").worlds)
+    worlds = {"B2": B2, "corner": World(((0, 0),))}
+    together = study(worlds, worlds, family, seeds=[0, 1], rank_seeds=[2], settings=SHORT)
+    assert together.learners == 2 * 2 + 2 * 1
+    pd.testing.assert_frame_equal(together.curves, learning_curves(worlds, [0, 1], SHORT).table)
+    pd.testing.assert_frame_equal(together.transfer, transfer(worlds, [0, 1], SHORT).table)
+    pd.testing.assert_frame_equal(together.ranking, rank_learned(family, [2], SHORT).table)
