@@ -14,6 +14,9 @@ parts:
     chapters:
       - file: book/interpretations
       - file: book/scorecard
+  - caption: Beyond the paper
+    chapters:
+      - file: book/learning
   - caption: Using robo
     chapters:
       - file: book/rerun

@@ -100,6 +100,24 @@ def _positive_fraction(value):
     return x
 
 
+def _number(lo, hi, lo_open, what):
+    def convert(value):
+        try:
+            x = float(value)
+            if isinstance(value, bool):
+                raise ValueError
+        except (TypeError, ValueError):
+            raise ValueError(f"must be {what}, got {value!r}") from None
+        if (x <= lo if lo_open else x < lo) or (hi is not None and x > hi):
+            raise ValueError(f"must be {what}, got {value!r}")
+        return x
+    return convert
+
+
+_unit = _number(0.0, 1.0, False, "a number in [0, 1]")
+_fraction_closed = _number(0.0, 1.0, True, "a number in (0, 1]")
+_nonnegative = _number(0.0, None, False, "a number >= 0")
+
 GAMMA = Parameter("gamma", 0.95, check_gamma, "discount rate, in [0, 1)")
 SETTINGS = (
     GAMMA,
@@ -164,6 +182,18 @@ CHAPTERS = (
     )),
     ChapterSpec("one-block", "One-block environments (Sect. 9.2)", SETTINGS),
     ChapterSpec("two-block", "Two-block environments (Sect. 9.3)", SETTINGS),
+    ChapterSpec("learning", "Learning from experience (beyond the paper)", SETTINGS + _pick("b1", "b2", "b3") + (
+        Parameter("steps", 200_000, _integer(1), "environment steps per learner"),
+        Parameter("seeds", 5, _integer(2), "learners (seeds) per world for the curves and Example 2"),
+        Parameter("rank_seeds", 5, _integer(2), "learners (seeds) per training world for Sect. 9.2"),
+        Parameter("alpha", 1.0, _fraction_closed, "learning rate alpha / (1 + n)**omega: alpha"),
+        Parameter("omega", 0.7, _unit, "learning rate alpha / (1 + n)**omega: omega"),
+        Parameter("epsilon_start", 1.0, _unit, "exploration rate at the start"),
+        Parameter("epsilon_end", 1.0, _unit, "exploration rate at the end of its decay"),
+        Parameter("epsilon_fraction", 0.5, _fraction_closed, "share of the steps over which exploration decays"),
+        Parameter("tolerance", 0.0, _nonnegative, "learned actions within this of the best count as tied"),
+        Parameter("dynamics", "realization", _choice(("realization", "pose")), "how the simulator is sampled"),
+    )),
     ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (
         GAMMA,
         Parameter("scope", "all", _choice(("all", "neighbours")),

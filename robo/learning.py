@@ -68,7 +68,7 @@ import numpy as np
 import pandas as pd
 from threadpoolctl import threadpool_limits
 
-from . import batch, symmetry
+from . import batch, chapters, symmetry
 from .blockworld import N_POSES, SimulatorOptions, World
 from .families import Family, parse_family
 from .mdp import GAMMA, check_gamma, utility, value_iteration
@@ -78,9 +78,8 @@ from .rewards import RewardFunction
 from .sampling import EPISODE_STEPS, Sampler, check_dynamics, sampler
 
 CHUNK = 2048  # steps of uniforms each learner draws at a time (part of what a seed means)
-# Stand-ins for B1, B2, B3 of Fig. 3, whose worlds are lost (the same as the book's other chapters).
-STAND_INS = {"B1": World(((3, 3),)), "B2": World(((2, 5), (5, 2))),
-             "B3": World(((1, 1), (1, 6), (4, 3), (6, 1), (6, 6)))}
+# B1, B2, B3 of Fig. 3, as the book's other chapters have them (robo.chapters.STAND_INS).
+STAND_INS = {p.name.upper(): World.parse(p.default.split()) for p in chapters.STAND_INS if p.name != "fig2"}
 
 
 def _number(name, value, lo, hi, lo_open=False, hi_open=False, integer=False):
