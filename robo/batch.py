@@ -24,6 +24,7 @@ from .mdp import ACCURACY, GAMMA, check_gamma
 from .policies import EXACT_TOLERANCE, TIES
 from . import symmetry
 from .blockworld import SimulatorOptions
+from .extension import UNIFORM, Extension, extend_family
 from .realization import Realizations, observe
 from .rewards import RewardFunction
 
@@ -202,16 +203,21 @@ def _mode(ids: np.ndarray) -> np.ndarray:
     return srt[run.argmax(0), np.arange(ids.shape[1])]
 
 
-def _world_blocks(realizations: Realizations, worlds, ref: np.ndarray, types: np.ndarray, gamma: float):
-    """What every pair in the chunk's worlds shares, flattened world by world.
+def _world_blocks(realizations: Realizations, worlds, ref: np.ndarray, dev_rows: np.ndarray,
+                  dev_state: np.ndarray, gamma: float):
+    """What every pair in the chunk's worlds shares, for each deviation that occurs.
 
-    For row type ``u`` (a row ``types[u]`` some policy holds) and state ``s``,
-    with ``coef = types[u] - ref[s]``: ``pm[u, s, :] = sum_a coef_a (P_a M)[s, :]``,
-    ``dr[u, s] = coef . r[:, s]`` and ``dv0[u, s] = sum_a coef_a (P_a v_0)[s]``.
-    Also ``c`` (mean of M's rows) per state and ``c . r_0`` per world.
+    A deviation ``q`` is a row ``dev_rows[q]`` some policy holds in chunk state
+    ``dev_state[q]`` (sorted by state) instead of the reference row. With
+    ``s = dev_state[q]`` and ``coef = dev_rows[q] - ref[s]``:
+    ``pm[base[q] + t] = sum_a coef_a (P_a M)[s, t]`` for the world's states t,
+    ``dr[q] = coef . r[:, s]`` and ``dv0[q] = sum_a coef_a (P_a v_0)[s]``.
+    Also ``c`` (mean of M's rows) per state and ``c . r_0`` per world. Only
+    the deviations that occur are stored, so many distinct rows (as the
+    similarity extension makes) cost no more than their number.
     """
-    pm, dr, dv0, c, cr0, base = [], [], [], [], [], [0]
-    lo = 0
+    pm, dr, dv0, c, cr0, base = [], [], [], [], [], []
+    lo, stored = 0, 0
     for w in worlds:
         model = _PoseModel(realizations, w)
         n = model.n
@@ -219,17 +225,20 @@ def _world_blocks(realizations: Realizations, worlds, ref: np.ndarray, types: np
         r0 = np.einsum("sa,as->s", refw, model.r)
         M = np.linalg.inv(np.eye(n) - gamma * model.policy_matrix(refw))
         v0 = M @ r0
+        a, b = np.searchsorted(dev_state, (lo, lo + n))
+        s, coef = dev_state[a:b] - lo, dev_rows[a:b]
         # sum_a ref_a (P_a M) = P_0 M = (M - I) / gamma, and P_0 v_0 = (v_0 - r_0) / gamma
-        PM = model.apply(M).reshape(types.shape[1], -1)
-        pm.append((types @ PM - ((M - np.eye(n)) / gamma).ravel()).ravel())
-        dr.append(types @ model.r - r0)
-        dv0.append(types @ model.apply(v0) - (v0 - r0) / gamma)
+        PM = model.apply(M)[:, s, :]  # (A, m, n)
+        pm.append((np.einsum("ma,amt->mt", coef, PM) - ((M - np.eye(n)) / gamma)[s]).ravel())
+        dr.append(np.einsum("ma,am->m", coef, model.r[:, s]) - r0[s])
+        dv0.append(np.einsum("ma,am->m", coef, model.apply(v0)[:, s]) - ((v0 - r0) / gamma)[s])
         c.append(M.mean(0))
         cr0.append(c[-1] @ r0)
-        base.append(base[-1] + pm[-1].size)
+        base.append(stored + n * np.arange(b - a))
+        stored += pm[-1].size
         lo += n
-    return (np.concatenate(pm), np.concatenate(dr, 1), np.concatenate(dv0, 1), np.concatenate(c),
-            np.array(cr0), np.array(base[:-1]))
+    return (np.concatenate(pm), np.concatenate(dr), np.concatenate(dv0), np.concatenate(c),
+            np.array(cr0), np.concatenate(base).astype(np.int64))
 
 
 class _PoseModel:
@@ -294,8 +303,11 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
     held = ids[:, codes]  # (K, n_chunk): the row each policy holds in each state
     ref_id = _mode(held)
     pol_i, g = np.nonzero(held != ref_id[None, :])  # sorted by policy, then state: D in increasing order
-    type_ids, kind = np.unique(held[pol_i, g], return_inverse=True)  # the row types that deviate
-    pm, dr, dv0, c, cr0, base = _world_blocks(realizations, chunk, rows[ref_id], rows[type_ids], gamma)
+    # the distinct deviations (state, row held), numbered by state first
+    key = g.astype(np.int64) * rows.shape[0] + held[pol_i, g]
+    dev_key, dev = np.unique(key, return_inverse=True)
+    dev_state, dev_row = np.divmod(dev_key, rows.shape[0])
+    pm, dr, dv0, c, cr0, base = _world_blocks(realizations, chunk, rows[ref_id], rows[dev_row], dev_state, gamma)
 
     out = np.repeat(cr0[None, :], K, 0)  # pairs with k = 0
     pair = pol_i * chunk.size + world[g]
@@ -314,13 +326,12 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
             t = np.arange(kmax)
             valid = t[None, :] < k[p, None]
             e = np.where(valid, start[p, None] + t[None, :], start[p, None])  # (P, kmax), padded
-            D, u = g[e], kind[e]
+            D, q = g[e], dev[e]
             i, w = np.divmod(p, chunk.size)
-            n = sizes[w][:, None]
             loc = local[D]
-            drD = np.where(valid, dr[u, D], 0.0)
-            dv0D = np.where(valid, dv0[u, D], 0.0)
-            row = np.where(valid, base[w][:, None] + (u * n + loc) * n, -1)  # padded rows read as zero
+            drD = np.where(valid, dr[q], 0.0)
+            dv0D = np.where(valid, dv0[q], 0.0)
+            row = np.where(valid, base[q], -1)  # padded rows read as zero
             dm = np.where(row[:, :, None] >= 0, pm[row[:, :, None] + loc[:, None, :]], 0.0)  # (Delta M)_DD
             y = dv0D + np.einsum("ptu,pu->pt", dm, drD)
             dm *= -gamma
@@ -336,13 +347,18 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
 def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOptions(),
                              reward: RewardFunction = RewardFunction(), gamma: float = GAMMA,
                              ties: str = "exact", closed_under_symmetry: bool = False,
-                             workers: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+                             workers: int | None = None,
+                             extension: Extension = UNIFORM) -> tuple[np.ndarray, np.ndarray]:
     """:math:`V_{\\mathbf{E}}(\\pi_i^{rand*})` for every world of a family, and its |S_E|.
+
+    ``extension`` is the rule for states a world never showed (default the
+    paper's uniform rule; see :mod:`robo.extension`).
 
     Rotated worlds have identical realizations, so each rotation class is
     observed, solved and evaluated in once and weighted by its size. When the
     family is closed under the symmetry of the square, mirror images also
-    generalize equally well, so one policy per symmetry class is evaluated.
+    generalize equally well (under either extension rule, whose extensions
+    mirror with the realization), so one policy per symmetry class is evaluated.
     Returns ``(utility, n_states)``, each of shape ``(len(worlds),)``.
     """
     worlds = list(worlds)
@@ -354,7 +370,7 @@ def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOption
     else:
         trained = np.arange(rep.size)
     sub = realizations.subset(trained)
-    policies = extend(random_optimal_policies(union(sub), gamma, ties=ties), sub)
+    policies = extend_family(random_optimal_policies(union(sub), gamma, ties=ties), sub, extension)
     U = cross_utilities(policies, realizations, gamma, workers=workers)  # (trained, rotation classes)
     u_trained = U @ weight / weight.sum()
     # every world takes the value of its trained representative

@@ -85,3 +85,17 @@ def test_subset_keeps_each_members_realization(sample):
 def test_rotated_worlds_share_a_rotation_class():
     ws = [World(((0, 1),)), World(((1, 7),)), World(((0, 6),))]
     assert classes(ws, range(4))[0] == classes(ws, range(4))[1]
+
+
+def test_cross_evaluation_with_many_distinct_rows_matches_direct_solves(sample):
+    # every state its own random row, as averaging extensions make: the deviations are many and all distinct
+    rng = np.random.default_rng(11)
+    ms = list(sample)
+    base = extended_random_optimal_policies(ms[:4])
+    noisy = rng.dirichlet(np.ones(3), base.shape[:2])
+    mix = np.where(rng.random(base.shape[:2])[..., None] < 0.3, noisy, base)
+    policies = np.concatenate([base, mix, noisy[:1]])
+    fast = batch.cross_utilities(policies, sample, chunk_worlds=7)
+    cols = np.arange(0, len(ms), 5)
+    slow = cross_utilities(policies, [ms[j] for j in cols])
+    assert np.abs(fast[:, cols] - slow).max() < 1e-9

@@ -1,0 +1,198 @@
+r"""Similar actions for similar unknown states: the paper's experiments with another extension rule.
+
+Sect. 10 suggests that choosing "similar actions for similar unknown states"
+could improve on extending a policy at random (Sect. 5). This module repeats
+Example 2 (with Example 4's random optimal policy) and the one- and
+two-block experiments of Sects. 9.2-9.3 with an extension rule of
+:mod:`robo.extension` (default ``similar``: the average row of the nearest
+known states in L1 distance over the four sensor values) beside the paper's
+uniform rule, and summarizes where it helps and where it hurts.
+
+Fig. 3, which shows the worlds of Example 2, is lost; :data:`STAND_INS` are
+the book's documented stand-ins, passed as parameters.
+"""
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from . import batch, symmetry
+from .blockworld import SimulatorOptions, World
+from .extension import SIMILAR, UNIFORM, Extension, extend, extend_family
+from .families import Family
+from .mdp import GAMMA, utility, value_iteration
+from .policies import optimal_policy, random_optimal_policy, random_policy, restrict
+from .predictors import family_coverage
+from .realization import observe, realize
+from .rewards import RewardFunction
+
+# Stand-ins for B1, B2, B3 of the lost Fig. 3 (the book's defaults): one, two and five blocks.
+STAND_INS = {"B1": World(((3, 3),)), "B2": World(((2, 5), (5, 2))),
+             "B3": World(((1, 1), (1, 6), (4, 3), (6, 1), (6, 6)))}
+
+
+def example_2(worlds: Mapping[str, World] = STAND_INS, alternative: Extension = SIMILAR,
+              baseline: Extension = UNIFORM, options: SimulatorOptions = SimulatorOptions(),
+              reward: RewardFunction = RewardFunction(), ties: str = "exact", gamma: float = GAMMA,
+              tie_rule: str = "first") -> pd.DataFrame:
+    r"""Example 2 (and Example 4) with both extension rules.
+
+    The first world (B1) is the training world. Rows: the worlds, in order.
+    Columns: ``known`` (the share of the world's states that B1 knows),
+    ``pi_1* <rule>`` and ``pi_1^rand* <rule>`` (B1's deterministic optimal
+    policy, ``tie_rule``, and its random optimal policy, extended by each
+    rule and evaluated in the world), ``pi_i*`` and ``pi_i^rand`` (the
+    world's own optimal and random utilities).
+    """
+    names = list(worlds)
+    if len(names) < 1:
+        raise ValueError("example_2 needs at least the training world B1")
+    ms = {name: realize(w, options, reward) for name, w in worlds.items()}
+    train = ms[names[0]]
+    policies = {"pi_1*": optimal_policy(train, gamma, tie_rule=tie_rule, ties=ties),
+                "pi_1^rand*": random_optimal_policy(train, gamma, ties=ties)}
+    table = pd.DataFrame(index=pd.Index(names, name="world"))
+    table["known"] = [float(np.isin(ms[b].states, train.states).mean()) for b in names]
+    for label, pi in policies.items():
+        for rule in (baseline, alternative):
+            ext = extend(pi, train.environment, rule)
+            table[f"{label} {rule.label}"] = [utility(ms[b], restrict(ext, ms[b].environment), gamma) for b in names]
+    table["pi_i*"] = [value_iteration(ms[b], gamma).utility for b in names]
+    table["pi_i^rand"] = [utility(ms[b], random_policy(ms[b].n_states), gamma) for b in names]
+    return table
+
+
+def cross_utilities_by_rule(family: Family, rules=(UNIFORM, SIMILAR), options: SimulatorOptions = SimulatorOptions(),
+                    reward: RewardFunction = RewardFunction(), ties: str = "exact", gamma: float = GAMMA):
+    r"""``V_j(pi_i^{rand*})`` of every world's policy in every world of ``family``, once per extension rule.
+
+    As :func:`robo.batch.generalization_utilities` does, each rotation class
+    is observed and evaluated in once, and when the family is closed under
+    the symmetry of the square one policy per symmetry class is trained (both
+    rules' extensions mirror with the realization). Returns
+    ``(U, weight, row, n_states)``: ``U[label]`` of shape
+    ``(trained, classes)`` for each rule's label, the size of each rotation
+    class ``(classes,)``, the row of ``U`` holding each world's policy
+    ``(W,)``, and |S_E| of each world ``(W,)``. World ``w``'s generalization
+    utility is ``U[label][row[w]] @ weight / weight.sum()``.
+    """
+    worlds = list(family.worlds)
+    rotation = symmetry.classes(worlds, range(4))
+    _, rep, weight = np.unique(rotation, return_index=True, return_counts=True)
+    realizations = observe([worlds[i] for i in rep], options, reward)
+    if family.closed_under_symmetry:
+        group = symmetry.classes(worlds)
+        _, trained = np.unique(symmetry.classes([worlds[i] for i in rep]), return_index=True)
+    else:
+        group, trained = rotation, np.arange(rep.size)
+    sub = realizations.subset(trained)
+    policy = batch.random_optimal_policies(batch.union(sub), gamma, ties=ties)
+    U = {rule.label: batch.cross_utilities(extend_family(policy, sub, rule), realizations, gamma) for rule in rules}
+    row_of_group = np.empty(group.max() + 1, np.int64)
+    row_of_group[group[rep[trained]]] = np.arange(trained.size)
+    class_of_label = np.empty(rotation.max() + 1, np.int64)
+    class_of_label[rotation[rep]] = np.arange(rep.size)
+    return U, weight, row_of_group[group], realizations.n_states[class_of_label[rotation]]
+
+
+def compare_extensions(family: Family, alternative: Extension = SIMILAR, baseline: Extension = UNIFORM,
+                       options: SimulatorOptions = SimulatorOptions(), reward: RewardFunction = RewardFunction(),
+                       ties: str = "exact", gamma: float = GAMMA, tolerance: float = 1e-9) -> pd.DataFrame:
+    r"""Every world of ``family``: :math:`V_{\mathbf{E}}(\pi^{rand*})` with the baseline and the alternative rule.
+
+    Columns: ``world`` (index in the family), ``blocks``, ``n_states``,
+    ``coverage`` (:func:`robo.predictors.family_coverage`), the utilities
+    ``<baseline.label>`` and ``<alternative.label>`` (e.g. ``uniform`` and
+    ``similar``), ``change`` (alternative minus baseline), the ranks
+    ``rank_<label>`` (1 = best; tied worlds share the better rank), and per
+    training world, over the worlds j of the family: ``worse_share``, the
+    share of j where the alternative does worse by more than ``tolerance``,
+    and ``worst_pair_change``, the smallest change of V_j.
+    """
+    if alternative.label == baseline.label:
+        raise ValueError(f"compare two different rules, got {baseline.label!r} twice")
+    U, weight, row, n_states = cross_utilities_by_rule(family, (baseline, alternative), options, reward, ties, gamma)
+    b, a = baseline.label, alternative.label
+    share = weight / weight.sum()
+    diff = U[a] - U[b]
+    table = pd.DataFrame({"world": np.arange(len(family)), "blocks": [w.blocks for w in family.worlds],
+                          "n_states": n_states, "coverage": family_coverage(observe(family.worlds, options, reward)),
+                          b: (U[b] @ share)[row], a: (U[a] @ share)[row]})
+    table["change"] = table[a] - table[b]
+    for label in (b, a):
+        table[f"rank_{label}"] = stats.rankdata(-table[label].to_numpy(), method="min").astype(int)
+    table["worse_share"] = ((diff < -tolerance) @ share)[row]
+    table["worst_pair_change"] = diff.min(1)[row]
+    return table
+
+
+def extension_summary(table: pd.DataFrame, baseline: str = "uniform", alternative: str = "similar",
+                      tolerance: float = 1e-9) -> pd.Series:
+    """Where the alternative rule helps and where it hurts, from :func:`compare_extensions`'s table.
+
+    ``improved``/``worse``: the share of worlds whose utility rises/falls by
+    more than ``tolerance``; ``mean_change``, ``median_change``,
+    ``min_change``, ``max_change``; the mean utilities; ``best_<rule>`` the
+    best utility under each rule and ``best_change`` their difference;
+    ``best_world_<rule>`` the blocks of a best world (the first in the
+    family); ``same_best`` whether some world is best under both;
+    ``baseline_best_rank`` the alternative's rank of the baseline's best
+    worlds (the best of them); ``rank_spearman`` Spearman's correlation of
+    the two utilities; ``change_vs_states`` and ``change_vs_coverage``
+    Spearman's correlation of the change with |S_E| and with coverage;
+    ``pairs_worse`` the share of (training world, family world) pairs where
+    the alternative does worse, and ``worst_pair_change`` the smallest
+    change of one pair.
+    """
+    b, a = table[baseline].to_numpy(float), table[alternative].to_numpy(float)
+    change = a - b
+    best_b, best_a = b >= b.max() - tolerance, a >= a.max() - tolerance
+    return pd.Series({
+        "n": int(b.size), "improved": float((change > tolerance).mean()), "worse": float((change < -tolerance).mean()),
+        "mean_change": float(change.mean()), "median_change": float(np.median(change)),
+        "min_change": float(change.min()), "max_change": float(change.max()),
+        f"mean_{baseline}": float(b.mean()), f"mean_{alternative}": float(a.mean()),
+        f"best_{baseline}": float(b.max()), f"best_{alternative}": float(a.max()),
+        "best_change": float(a.max() - b.max()),
+        f"worst_{baseline}": float(b.min()), f"worst_{alternative}": float(a.min()),
+        f"best_world_{baseline}": table.blocks[np.flatnonzero(best_b)[0]],
+        f"best_world_{alternative}": table.blocks[np.flatnonzero(best_a)[0]],
+        "same_best": bool((best_a & best_b).any()),
+        "baseline_best_rank": int(table[f"rank_{alternative}"].to_numpy()[best_b].min()),
+        "rank_spearman": float(stats.spearmanr(b, a).statistic),
+        "change_vs_states": float(stats.spearmanr(table.n_states, change).statistic),
+        "change_vs_coverage": float(stats.spearmanr(table.coverage, change).statistic),
+        "pairs_worse": float(table.worse_share.mean()),
+        "worst_pair_change": float(table.worst_pair_change.min()),
+    })
+
+
+# --- Plots ----------------------------------------------------------------------------------------
+
+def plot_comparison(table: pd.DataFrame, baseline: str = "uniform", alternative: str = "similar", ax=None):
+    """Each world's utility under the alternative rule against the baseline's, with the diagonal."""
+    import matplotlib.pyplot as plt
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4.5, 4.5))
+    ax.scatter(table[baseline], table[alternative], s=10, alpha=0.6)
+    lo = min(table[baseline].min(), table[alternative].min())
+    hi = max(table[baseline].max(), table[alternative].max())
+    ax.plot([lo, hi], [lo, hi], color="black", lw=0.8, ls="--")
+    ax.set_xlabel(f"$V_{{\\mathbf{{E}}}}(\\pi^{{rand*}})$, {baseline} extension")
+    ax.set_ylabel(f"$V_{{\\mathbf{{E}}}}(\\pi^{{rand*}})$, {alternative} extension")
+    return ax
+
+
+def plot_change(table: pd.DataFrame, x: str = "n_states", ax=None):
+    """The change in utility (alternative minus baseline) of each world against ``x`` (``n_states``, ``coverage``)."""
+    import matplotlib.pyplot as plt
+    if ax is None:
+        _, ax = plt.subplots(figsize=(5, 3.5))
+    ax.scatter(table[x], table["change"], s=10, alpha=0.6)
+    ax.axhline(0, color="black", lw=0.8)
+    ax.set_xlabel(x)
+    ax.set_ylabel("change in utility")
+    return ax
