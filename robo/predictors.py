@@ -363,6 +363,20 @@ def evaluate_predictors(features: pd.DataFrame, utility, family=None, groups=Non
     return pd.DataFrame(rows)
 
 
+def score_table(scores: pd.DataFrame, metrics: Sequence[str] = ("spearman", "top_k_hit")) -> pd.DataFrame:
+    """:func:`evaluate_predictors`'s scores as a wide table: one row per predictor, columns ``(metric, scope)``.
+
+    Rows in the order of :data:`FEATURES`, :data:`REFERENCE`, the combination;
+    the ``transfer`` scope is left out (see the long table).
+    """
+    long = scores[scores.scope != "transfer"]
+    scopes = list(dict.fromkeys(long.scope))
+    wide = long.pivot(index="predictor", columns="scope", values=list(metrics))
+    known = list(FEATURES) + list(REFERENCE) + [COMBINATION]
+    order = [p for p in known if p in wide.index] + [p for p in wide.index if p not in known]
+    return wide.loc[order, [(m, s) for m in metrics for s in scopes]]
+
+
 # --- Plots ----------------------------------------------------------------------------------------
 
 def plot_feature(table: pd.DataFrame, feature: str = "n_states", utility: str = "utility", ax=None):
@@ -383,10 +397,8 @@ def plot_feature(table: pd.DataFrame, feature: str = "n_states", utility: str = 
 def plot_scores(scores: pd.DataFrame, metric: str = "spearman", ax=None):
     """Horizontal bars of ``metric`` per predictor, one bar per scope (the output of :func:`evaluate_predictors`)."""
     import matplotlib.pyplot as plt
-    data = scores[scores.scope != "transfer"].pivot(index="predictor", columns="scope", values=metric)
-    known = list(FEATURES) + list(REFERENCE) + [COMBINATION]
-    order = [p for p in known if p in data.index] + [p for p in data.index if p not in known]
-    data = data.loc[order, list(dict.fromkeys(scores[scores.scope != "transfer"].scope))]
+    data = score_table(scores, (metric,))[metric]
+    order = list(data.index)
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 0.35 * len(order) * max(1, data.shape[1]) / 2 + 1))
     height = 0.8 / data.shape[1]

@@ -8,6 +8,13 @@ two-block experiments of Sects. 9.2-9.3 with an extension rule of
 known states in L1 distance over the four sensor values) beside the paper's
 uniform rule, and summarizes where it helps and where it hurts.
 
+Where to look for harm: the pairs (training world, family world). A copied
+action is often deterministic where the uniform rule is random, and a
+deterministic action can lock the robot into a loop of punished moves
+(:math:`V = -1/(1-\gamma) = -20` in those states) that random actions would
+escape. :func:`compare_extensions` reports, per training world, the share of
+family worlds where the rule does worse and the worst such change.
+
 Fig. 3, which shows the worlds of Example 2, is lost; :data:`STAND_INS` are
 the book's documented stand-ins, passed as parameters.
 """
@@ -20,7 +27,7 @@ import pandas as pd
 from scipy import stats
 
 from . import batch, symmetry
-from .blockworld import SimulatorOptions, World
+from .blockworld import SIZE, SimulatorOptions, World
 from .extension import SIMILAR, UNIFORM, Extension, extend, extend_family
 from .families import Family
 from .mdp import GAMMA, utility, value_iteration
@@ -168,6 +175,22 @@ def extension_summary(table: pd.DataFrame, baseline: str = "uniform", alternativ
         "pairs_worse": float(table.worse_share.mean()),
         "worst_pair_change": float(table.worst_pair_change.min()),
     })
+
+
+def extension_summaries(tables: Mapping[str, pd.DataFrame], baseline: str = "uniform",
+                        alternative: str = "similar") -> pd.DataFrame:
+    """:func:`extension_summary` of each named table (e.g. per family), one row per name."""
+    return pd.DataFrame({name: extension_summary(t, baseline, alternative) for name, t in tables.items()}).T
+
+
+def one_block_board(table: pd.DataFrame, column: str = "change") -> np.ndarray:
+    """A one-block table's ``column`` on the 8x8 board, at each world's block (for a checkerboard plot)."""
+    board = np.full((SIZE, SIZE), np.nan)
+    for blocks, value in zip(table.blocks, table[column]):
+        if len(blocks) != 1:
+            raise ValueError(f"a board needs one-block worlds, got blocks {blocks}")
+        board[blocks[0]] = value
+    return board
 
 
 # --- Plots ----------------------------------------------------------------------------------------

@@ -135,3 +135,21 @@ def test_state_count_summary_on_one_block():
     assert (row.states_min, row.states_max) == (65, 104)  # Sect. 9.2
     assert row.best_states == row.best_states_max == 100  # "the best one-block environment has 100 states"
     assert row.most_states_rank > 1  # so the world with the most states is not the best
+
+
+def test_score_table_and_plots():
+    import matplotlib
+    matplotlib.use("Agg")
+    from robo.predictors import plot_feature, plot_scores, score_table
+    rng = np.random.default_rng(2)
+    table = pd.DataFrame({"family": np.repeat(["a", "b"], 20), "n_states": rng.normal(size=40),
+                          "reward_mean": rng.normal(size=40), "utility": rng.normal(size=40)})
+    scores = evaluate_predictors(table, table.utility, table.family, top=4)
+    wide = score_table(scores)
+    assert list(wide.index) == ["n_states", "reward_mean", COMBINATION]
+    assert wide.loc["n_states", ("spearman", "a")] == pytest.approx(
+        scores.set_index(["scope", "predictor"]).loc[("a", "n_states"), "spearman"])
+    ax = plot_scores(scores)
+    assert len(ax.patches) == 3 * 3  # predictors x scopes a, b, pooled
+    ax = plot_feature(table, "n_states")
+    assert sum(len(c.get_offsets()) for c in ax.collections) == 40

@@ -61,3 +61,17 @@ def test_extension_summary_reads_the_table():
     assert s.best_world_uniform == ((1, 1),) and s.best_world_similar == ((2, 2),)
     assert not s.same_best and s.baseline_best_rank == 2
     assert s.pairs_worse == pytest.approx(0.2) and s.worst_pair_change == -1.0
+
+
+def test_one_block_board_and_plots():
+    import matplotlib
+    matplotlib.use("Agg")
+    from robo.similarity import extension_summaries, one_block_board, plot_change, plot_comparison
+    table = compare_extensions(parse_family("one-block"))
+    board = one_block_board(table, "similar")
+    assert board[1, 3] == table.similar[table.blocks == ((1, 3),)].item()
+    assert np.allclose(board, board.T) and np.allclose(board, board[::-1])  # the symmetry of the square
+    summaries = extension_summaries({"one-block": table})
+    assert summaries.loc["one-block", "mean_change"] == pytest.approx(table.change.mean())
+    assert len(plot_comparison(table).collections[0].get_offsets()) == 64
+    assert len(plot_change(table).collections[0].get_offsets()) == 64
