@@ -69,7 +69,11 @@ FEATURES = ("n_states", "transition_entropy", "ambiguous_share", "reward_mean", 
             "wall_distance")
 REFERENCE = ("coverage",)
 COMBINATION = "ridge (held out)"
+TRANSFER = "ridge (other families)"
 RIDGE_ALPHA = 1.0
+# Features are rounded to this many decimals: sums taken in another order (as in a mirrored world)
+# differ in the last bits, and values equal by symmetry must tie exactly in ranks.
+DECIMALS = 12
 
 
 # --- Features -----------------------------------------------------------------------------------
@@ -80,7 +84,8 @@ def features(realizations: Realizations | Sequence[World], options: SimulatorOpt
 
     ``realizations`` is a :class:`Realizations` or a sequence of worlds to
     observe with ``options`` and ``reward``. Columns: ``world`` (index),
-    ``blocks``, then :data:`FEATURES`.
+    ``blocks``, then :data:`FEATURES`, rounded to :data:`DECIMALS` decimals
+    so that worlds equal by symmetry tie exactly.
     """
     R = realizations if isinstance(realizations, Realizations) else observe(tuple(realizations), options, reward)
     m = batch.union(R)
@@ -126,7 +131,10 @@ def features(realizations: Realizations | Sequence[World], options: SimulatorOpt
     })
     geometry = pd.DataFrame([block_geometry(w) for w in R.worlds], columns=["n_blocks", "block_spread",
                                                                             "wall_distance"])
-    return pd.concat([table, geometry], axis=1)
+    table = pd.concat([table, geometry], axis=1)
+    real = [c for c in FEATURES if table[c].dtype.kind == "f"]
+    table[real] = table[real].round(DECIMALS)
+    return table
 
 
 def block_geometry(world: World) -> tuple[int, float, float]:
@@ -142,17 +150,14 @@ def block_geometry(world: World) -> tuple[int, float, float]:
 def family_coverage(realizations: Realizations, family: Realizations | None = None) -> np.ndarray:
     """``coverage[i]``: the mean over the family's worlds j of ``|S_i & S_j| / |S_j|``, shape ``(W,)``.
 
-    ``family`` defaults to ``realizations`` itself.
+    ``family`` defaults to ``realizations`` itself. Linear in the sizes: with
+    ``f[s]``, the mean over j of ``[s in S_j] / |S_j|``, ``coverage[i]`` is the
+    sum of ``f`` over S_i.
     """
     family = realizations if family is None else family
-
-    def known(R):
-        K = np.zeros((len(R), R.space.n_states))
-        K[R.world_of, R.states] = 1.0
-        return K
-
-    K, F = known(realizations), known(family)
-    return (K @ (F / F.sum(1, keepdims=True)).T).mean(1)
+    n_space = realizations.space.n_states
+    f = np.bincount(family.states, weights=1.0 / family.n_states[family.world_of], minlength=n_space) / len(family)
+    return np.add.reduceat(f[realizations.states], realizations.offsets[:-1]).round(DECIMALS)
 
 
 def predictor_table(families: Sequence[str] = ("one-block", "two-block", "random:3:200:0"),
@@ -292,9 +297,10 @@ def evaluate_predictors(features: pd.DataFrame, utility, family=None, groups=Non
     scored alone only; ``utility`` the target per world;
     ``family`` a family label per world (default one family) and ``groups``
     labels of worlds that must stay together in held-out folds (default
-    each world alone). Scopes: each family, and ``pooled`` over all worlds,
-    where the target is the world's utility rank within its own family
-    scaled to [0, 1] (utilities over different families are not comparable).
+    each world alone; labels are global, not per family). Scopes: each
+    family, and ``pooled`` over all worlds, where the target is the world's
+    utility rank within its own family scaled to [0, 1] (utilities over
+    different families are not comparable).
 
     Per scope and predictor: ``spearman`` (scipy.stats.spearmanr; NaN for a
     constant feature) with its ``p_value``, and ``top_k_hit``
@@ -302,9 +308,11 @@ def evaluate_predictors(features: pd.DataFrame, utility, family=None, groups=Non
     scope) with ``chance``, its expectation for a random order. A single
     feature is taken in the direction of its Spearman sign in the scope (one
     fitted bit). The ``ridge (held out)`` rows score out-of-fold predictions
-    (:func:`held_out_predictions`, fitted within the scope) and are honest
-    out-of-sample numbers; the ``transfer`` scope holds, for each family, a
-    ridge fitted on the other families' worlds and scored on it.
+    (:func:`held_out_predictions`, fitted within the scope; left out when
+    the scope has fewer groups than folds) and are honest out-of-sample
+    numbers; with two families or more, the ``ridge (other families)``
+    rows score, in each family, a ridge fitted on the other families'
+    worlds (their within-family ranks) and never on the family itself.
     Columns: ``scope``, ``predictor``, ``n``, ``k``, ``spearman``,
     ``p_value``, ``top_k_hit``, ``chance``.
     """
@@ -353,26 +361,24 @@ def evaluate_predictors(features: pd.DataFrame, utility, family=None, groups=Non
             score(scope, name, X_ref[idx, j], y)
         if np.unique(groups[idx]).size >= folds:
             score(scope, COMBINATION, held_out_predictions(X[idx], y, groups[idx], folds, seed, alpha), y, False)
-    if len(scopes) > 2:  # leave one family out: fit on the others' within-family ranks
+    if len(scopes) > 1:  # leave one family out: fit on the others' within-family ranks
         for f, idx in scopes.items():
             if f == "pooled":
                 continue
             rest = np.setdiff1d(np.arange(n), idx)
             pred = ridge_fit_predict(X[rest], target[rest], X[idx], alpha)
-            score("transfer", f, pred, utility[idx], False)
+            score(f, TRANSFER, pred, utility[idx], False)
     return pd.DataFrame(rows)
 
 
 def score_table(scores: pd.DataFrame, metrics: Sequence[str] = ("spearman", "top_k_hit")) -> pd.DataFrame:
     """:func:`evaluate_predictors`'s scores as a wide table: one row per predictor, columns ``(metric, scope)``.
 
-    Rows in the order of :data:`FEATURES`, :data:`REFERENCE`, the combination;
-    the ``transfer`` scope is left out (see the long table).
+    Rows in the order of :data:`FEATURES`, :data:`REFERENCE`, the combinations.
     """
-    long = scores[scores.scope != "transfer"]
-    scopes = list(dict.fromkeys(long.scope))
-    wide = long.pivot(index="predictor", columns="scope", values=list(metrics))
-    known = list(FEATURES) + list(REFERENCE) + [COMBINATION]
+    scopes = list(dict.fromkeys(scores.scope))
+    wide = scores.pivot(index="predictor", columns="scope", values=list(metrics))
+    known = list(FEATURES) + list(REFERENCE) + [COMBINATION, TRANSFER]
     order = [p for p in known if p in wide.index] + [p for p in wide.index if p not in known]
     return wide.loc[order, [(m, s) for m in metrics for s in scopes]]
 

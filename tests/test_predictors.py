@@ -7,7 +7,7 @@ from robo.blockworld import World
 from robo.families import parse_family
 from robo.policies import optimal_actions, optimal_values, random_policy
 from robo.mdp import utility
-from robo.predictors import (COMBINATION, FEATURES, block_geometry, evaluate_predictors, family_coverage, features,
+from robo.predictors import (COMBINATION, FEATURES, TRANSFER, block_geometry, evaluate_predictors, family_coverage, features,
                              held_out_predictions, state_count_summary, top_k_hit_rate)
 from robo.realization import observe
 
@@ -118,7 +118,8 @@ def test_evaluate_predictors_scores_perfect_and_reversed_features():
     assert scores.loc[("a", "reward_mean"), "spearman"] == pytest.approx(-1.0)
     assert scores.loc[("a", "reward_mean"), "top_k_hit"] == 1.0  # taken in the direction of its sign
     assert scores.loc[("b", COMBINATION), "spearman"] > 0.9  # a held-out fit still finds a linear target
-    assert set(scores.loc["transfer"].index) == {"a", "b"}
+    assert {s for s, p in scores.index if p == TRANSFER} == {"a", "b"}  # each fitted on the other family only
+    assert scores.loc[("a", TRANSFER), "spearman"] == pytest.approx(1.0)  # the within-family rank transfers exactly
     assert (scores.chance > 0).all() and (scores.k == 5).all()
     with pytest.raises(ValueError, match="one value per world"):
         evaluate_predictors(table, u[:-1])
@@ -146,10 +147,21 @@ def test_score_table_and_plots():
                           "reward_mean": rng.normal(size=40), "utility": rng.normal(size=40)})
     scores = evaluate_predictors(table, table.utility, table.family, top=4)
     wide = score_table(scores)
-    assert list(wide.index) == ["n_states", "reward_mean", COMBINATION]
+    assert list(wide.index) == ["n_states", "reward_mean", COMBINATION, TRANSFER]
     assert wide.loc["n_states", ("spearman", "a")] == pytest.approx(
         scores.set_index(["scope", "predictor"]).loc[("a", "n_states"), "spearman"])
     ax = plot_scores(scores)
-    assert len(ax.patches) == 3 * 3  # predictors x scopes a, b, pooled
+    assert len(ax.patches) == 4 * 3  # predictors x scopes a, b, pooled
     ax = plot_feature(table, "n_states")
     assert sum(len(c.get_offsets()) for c in ax.collections) == 40
+
+
+def test_features_of_symmetric_worlds_tie_exactly():
+    from robo.symmetry import transform
+    world = World(((1, 2), (5, 4), (6, 0)))
+    images = [transform(world, g) for g in range(8)]
+    R = observe(images)
+    table = features(R)
+    assert (table[list(FEATURES)].nunique() == 1).all()
+    closed = observe(images + [World(((3, 3),))])  # a family closed under the symmetry
+    assert np.unique(family_coverage(R, closed)).size == 1
