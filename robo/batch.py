@@ -24,7 +24,7 @@ from .mdp import ACCURACY, GAMMA, check_gamma
 from .policies import EXACT_TOLERANCE, TIES
 from . import symmetry
 from .blockworld import SimulatorOptions
-from .extension import UNIFORM, Extension, extend_family
+from .extension import UNIFORM, Extension, as_extension, extend_family
 from .realization import Realizations, observe
 from .rewards import RewardFunction
 
@@ -348,11 +348,12 @@ def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOption
                              reward: RewardFunction = RewardFunction(), gamma: float = GAMMA,
                              ties: str = "exact", closed_under_symmetry: bool = False,
                              workers: int | None = None,
-                             extension: Extension = UNIFORM) -> tuple[np.ndarray, np.ndarray]:
+                             extension: Extension | str = UNIFORM) -> tuple[np.ndarray, np.ndarray]:
     """:math:`V_{\\mathbf{E}}(\\pi_i^{rand*})` for every world of a family, and its |S_E|.
 
-    ``extension`` is the rule for states a world never showed (default the
-    paper's uniform rule; see :mod:`robo.extension`).
+    ``extension`` is the rule for states a world never showed, an
+    :class:`robo.extension.Extension` or a rule name (default the paper's
+    uniform rule; see :mod:`robo.extension`).
 
     Rotated worlds have identical realizations, so each rotation class is
     observed, solved and evaluated in once and weighted by its size. When the
@@ -362,6 +363,7 @@ def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOption
     Returns ``(utility, n_states)``, each of shape ``(len(worlds),)``.
     """
     worlds = list(worlds)
+    extension = as_extension(extension)
     rotation = symmetry.classes(worlds, range(4))
     _, rep, weight = np.unique(rotation, return_index=True, return_counts=True)
     realizations = observe([worlds[i] for i in rep], options, reward)

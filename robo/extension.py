@@ -92,6 +92,15 @@ UNIFORM = Extension()
 SIMILAR = Extension("similar")
 
 
+def as_extension(rule) -> Extension:
+    """An :class:`Extension`, or a rule name (``"uniform"``, ``"similar"``) with the default settings."""
+    if isinstance(rule, Extension):
+        return rule
+    if isinstance(rule, str):
+        return Extension(rule)
+    raise ValueError(f"an extension is an Extension or one of {', '.join(map(repr, RULES))}, got {rule!r}")
+
+
 def sensor_range_of(n_states: int) -> int:
     """The sensor range of a Robo state action space with ``n_states = (range + 1)^4`` states."""
     base = round(n_states ** (1 / len(SENSORS)))
@@ -158,20 +167,22 @@ def extend_by_similarity(policy, environment: Environment, distance: str = "l1",
     return similarity_weights(environment.states, space.n_states, distance, k) @ pi
 
 
-def extend(policy, environment: Environment, extension: Extension = UNIFORM) -> np.ndarray:
-    """:math:`\\pi^e` by the given rule; ``Extension()`` is :func:`robo.policies.extend`."""
+def extend(policy, environment: Environment, extension: Extension | str = UNIFORM) -> np.ndarray:
+    """:math:`\\pi^e` by the given rule (or rule name); ``Extension()`` is :func:`robo.policies.extend`."""
+    extension = as_extension(extension)
     if extension.rule == "uniform":
         from .policies import extend as uniform
         return uniform(policy, environment)
     return extend_by_similarity(policy, environment, extension.distance, extension.k)
 
 
-def extend_family(policy: np.ndarray, realizations, extension: Extension = UNIFORM) -> np.ndarray:
-    """Every member's policy, extended by the rule: union policy ``(N, A)`` -> ``(W, |S|, A)``.
+def extend_family(policy: np.ndarray, realizations, extension: Extension | str = UNIFORM) -> np.ndarray:
+    """Every member's policy, extended by the rule (or rule name): union policy ``(N, A)`` -> ``(W, |S|, A)``.
 
     ``policy`` holds one row per global state of ``realizations`` (a
     :class:`robo.realization.Realizations`), as :mod:`robo.batch` computes them.
     """
+    extension = as_extension(extension)
     space = realizations.space
     policy = np.asarray(policy, float)
     if policy.shape != (realizations.states.size, space.n_actions):

@@ -28,7 +28,7 @@ from scipy import stats
 
 from . import batch, symmetry
 from .blockworld import SIZE, SimulatorOptions, World
-from .extension import SIMILAR, UNIFORM, Extension, extend, extend_family
+from .extension import SIMILAR, UNIFORM, Extension, as_extension, extend, extend_family
 from .families import Family
 from .mdp import GAMMA, utility, value_iteration
 from .policies import optimal_policy, random_optimal_policy, random_policy, restrict
@@ -54,6 +54,7 @@ def example_2(worlds: Mapping[str, World] = STAND_INS, alternative: Extension = 
     rule and evaluated in the world), ``pi_i*`` and ``pi_i^rand`` (the
     world's own optimal and random utilities).
     """
+    alternative, baseline = as_extension(alternative), as_extension(baseline)
     names = list(worlds)
     if len(names) < 1:
         raise ValueError("example_2 needs at least the training world B1")
@@ -70,6 +71,17 @@ def example_2(worlds: Mapping[str, World] = STAND_INS, alternative: Extension = 
     table["pi_i*"] = [value_iteration(ms[b], gamma).utility for b in names]
     table["pi_i^rand"] = [utility(ms[b], random_policy(ms[b].n_states), gamma) for b in names]
     return table
+
+
+def extended_policies(realizations, extension: Extension | str = SIMILAR, gamma: float = GAMMA,
+                      ties: str = "exact") -> np.ndarray:
+    r"""Every member's random optimal policy :math:`\pi_i^{rand*}`, extended by the rule: ``(W, |S|, A)``.
+
+    ``realizations`` is a :class:`robo.realization.Realizations`; the result
+    goes straight into :func:`robo.batch.cross_utilities`.
+    """
+    policy = batch.random_optimal_policies(batch.union(realizations), gamma, ties=ties)
+    return extend_family(policy, realizations, extension)
 
 
 def cross_utilities_by_rule(family: Family, rules=(UNIFORM, SIMILAR), options: SimulatorOptions = SimulatorOptions(),
@@ -97,6 +109,7 @@ def cross_utilities_by_rule(family: Family, rules=(UNIFORM, SIMILAR), options: S
         group, trained = rotation, np.arange(rep.size)
     sub = realizations.subset(trained)
     policy = batch.random_optimal_policies(batch.union(sub), gamma, ties=ties)
+    rules = [as_extension(rule) for rule in rules]
     U = {rule.label: batch.cross_utilities(extend_family(policy, sub, rule), realizations, gamma) for rule in rules}
     row_of_group = np.empty(group.max() + 1, np.int64)
     row_of_group[group[rep[trained]]] = np.arange(trained.size)
@@ -119,6 +132,7 @@ def compare_extensions(family: Family, alternative: Extension = SIMILAR, baselin
     share of j where the alternative does worse by more than ``tolerance``,
     and ``worst_pair_change``, the smallest change of V_j.
     """
+    alternative, baseline = as_extension(alternative), as_extension(baseline)
     if alternative.label == baseline.label:
         raise ValueError(f"compare two different rules, got {baseline.label!r} twice")
     U, weight, row, n_states = cross_utilities_by_rule(family, (baseline, alternative), options, reward, ties, gamma)

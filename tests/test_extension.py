@@ -107,3 +107,15 @@ def test_similarity_generalization_batched_matches_plain_and_symmetry():
     assert np.abs(plain - closed[:5]).max() < 1e-9
     uniform, _ = batch.generalization_utilities(family.worlds, closed_under_symmetry=True)
     assert not np.allclose(uniform, closed)  # the rule matters
+
+
+def test_rules_can_be_named():
+    from robo.extension import as_extension
+    R = observe(parse_family("random:1:3:2").worlds)
+    pol = batch.random_optimal_policies(batch.union(R))
+    assert np.array_equal(extend_family(pol, R, "similar"), extend_family(pol, R, SIMILAR))
+    assert as_extension("uniform") == UNIFORM
+    with pytest.raises(ValueError, match="an extension is an Extension"):
+        as_extension(3)
+    with pytest.raises(ValueError, match="rule must be one of"):
+        batch.generalization_utilities(parse_family("random:1:3:2").worlds, extension="nearest")

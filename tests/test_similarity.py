@@ -75,3 +75,15 @@ def test_one_block_board_and_plots():
     assert summaries.loc["one-block", "mean_change"] == pytest.approx(table.change.mean())
     assert len(plot_comparison(table).collections[0].get_offsets()) == 64
     assert len(plot_change(table).collections[0].get_offsets()) == 64
+
+
+def test_extended_policies_feed_the_cross_evaluation():
+    from robo.realization import observe
+    from robo.similarity import extended_policies
+    family = parse_family("random:2:8:7")
+    R = observe(family.worlds)
+    policies = extended_policies(R, "similar")
+    assert policies.shape == (8, 1296, 3)
+    u = batch.cross_utilities(policies, R).mean(1)
+    direct, _ = batch.generalization_utilities(family.worlds, extension="similar")
+    assert np.abs(u - direct).max() < 1e-10
