@@ -7,8 +7,8 @@ from robo.blockworld import World
 from robo.families import parse_family
 from robo.policies import optimal_actions, optimal_values, random_policy
 from robo.mdp import utility
-from robo.predictors import (COMBINATION, FEATURES, TRANSFER, block_geometry, evaluate_predictors, family_coverage, features,
-                             held_out_predictions, state_count_summary, top_k_hit_rate)
+from robo.predictors import (COMBINATION, FEATURES, TRANSFER, block_geometry, evaluate_predictors, family_coverage,
+                             features, held_out_predictions, state_count_summary, top_k_hit_rate)
 from robo.realization import observe
 
 
