@@ -16,6 +16,8 @@ parts:
       - file: book/scorecard
   - caption: Beyond the paper
     chapters:
+      - file: book/predictors
+      - file: book/extension-by-similarity
       - file: book/learning
   - caption: Using robo
     chapters:

@@ -140,6 +140,11 @@ STAND_INS = (
 )
 
 
+def stand_in_worlds() -> dict:
+    """The stand-ins for B1, B2 and B3 of Fig. 3, by name (the defaults of the chapters' parameters)."""
+    return {p.name.upper(): World.parse(p.default.split()) for p in STAND_INS if p.name != "fig2"}
+
+
 @dataclass(frozen=True)
 class ChapterSpec:
     stem: str
@@ -193,6 +198,16 @@ CHAPTERS = (
         Parameter("epsilon_fraction", 0.5, _fraction_closed, "share of the steps over which exploration decays"),
         Parameter("tolerance", 0.0, _nonnegative, "learned actions within this of the best count as tied"),
         Parameter("dynamics", "realization", _choice(("realization", "pose")), "how the simulator is sampled"),
+    )),
+    ChapterSpec("predictors", "Predicting a good training world (beyond the paper)", SETTINGS + (
+        Parameter("three_block_sample", 200, _integer(10), "random three-block worlds in the sample family"),
+        Parameter("seed", 0, _integer(0), "seed of the sample and of the held-out folds"),
+        Parameter("folds", 5, _integer(2), "held-out folds for the ridge combination"),
+    )),
+    ChapterSpec("extension-by-similarity", "Similar actions for similar unknown states (beyond the paper)",
+                SETTINGS + _pick("b1", "b2", "b3") + (
+        Parameter("distance", "l1", _choice(("l1", "linf", "l2")), "distance between readings"),
+        Parameter("k", 1, _integer(1), "nearest known states whose rows are averaged"),
     )),
     ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (
         GAMMA,

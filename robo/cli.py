@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
 
@@ -156,7 +157,10 @@ def main(argv=None) -> int:
     except (UsageError, ValueError) as e:
         print(f"robo: error: {e}", file=sys.stderr)
         return 2
-    print(json.dumps(out) if args.json else text)
+    try:
+        print(json.dumps(out) if args.json else text)
+    except BrokenPipeError:  # e.g. `robo rank ... | head`: stop quietly, as the Python docs advise
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 

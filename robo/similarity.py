@@ -27,6 +27,7 @@ import pandas as pd
 from scipy import stats
 
 from . import batch, symmetry
+from .chapters import stand_in_worlds
 from .blockworld import SIZE, SimulatorOptions, World
 from .extension import SIMILAR, UNIFORM, Extension, as_extension, extend, extend_family
 from .families import Family
@@ -36,9 +37,8 @@ from .predictors import family_coverage
 from .realization import observe, realize
 from .rewards import RewardFunction
 
-# Stand-ins for B1, B2, B3 of the lost Fig. 3 (the book's defaults): one, two and five blocks.
-STAND_INS = {"B1": World(((3, 3),)), "B2": World(((2, 5), (5, 2))),
-             "B3": World(((1, 1), (1, 6), (4, 3), (6, 1), (6, 6)))}
+# Stand-ins for B1, B2, B3 of the lost Fig. 3 (the book's defaults, robo.chapters.STAND_INS).
+STAND_INS = stand_in_worlds()
 
 
 def example_2(worlds: Mapping[str, World] = STAND_INS, alternative: Extension = SIMILAR,
