@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
 
@@ -78,7 +79,47 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("rank", help="rank every world of a family by how well it generalizes over it")
     p.add_argument("--family", type=_family, required=True, help=FAMILY_HELP)
     _common(p)
+
+    p = sub.add_parser("recover", help="search blockworlds consistent with the numbers printed for Figs. 2 and 3")
+    p.add_argument("--figure", choices=("fig2", "fig3", "all"), default="all")
+    p.add_argument("--seed", type=_natural("seed", 0), default=0, help="seed of the annealing (default 0)")
+    p.add_argument("--max-blocks", type=_natural("max blocks", 0), default=4,
+                   help="search every layout of up to this many blocks exhaustively (default 4)")
+    p.add_argument("--anneal-blocks", type=_natural("anneal blocks", 1), default=10,
+                   help="anneal over layouts of up to this many blocks (default 10)")
+    budget = p.add_mutually_exclusive_group()
+    budget.add_argument("--budget-evaluations", type=_natural("evaluation budget", 0), default=None,
+                        help="candidate layouts the annealing may evaluate (default 20000)")
+    budget.add_argument("--budget-seconds", type=_positive("time budget"), default=None,
+                        help="seconds the annealing may run (not reproducible across machines)")
+    p.add_argument("--output", metavar="PATH", help="write the record there (robo/data/recovered.json is the stored one)")
+    p.add_argument("--json", action="store_true", help="print the record as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
+
+
+def _natural(name: str, least: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {least}, got {text!r}") from None
+        if value < least:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {least}, got {text!r}")
+        return value
+    return parse
+
+
+def _positive(name: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not value > 0 or value == float("inf"):
+            raise argparse.ArgumentTypeError(f"{name} must be a positive number of seconds, got {text!r}")
+        return value
+    return parse
 
 
 def _settings(args) -> dict:
@@ -122,7 +163,36 @@ def cmd_rank(args) -> dict:
     return out, "\n".join(lines)
 
 
-COMMANDS = {"world": cmd_world, "generalize": cmd_generalize, "rank": cmd_rank}
+def cmd_recover(args) -> dict:
+    from .recover import save, search
+    if args.max_blocks > args.anneal_blocks:
+        raise UsageError(f"--max-blocks ({args.max_blocks}) must not exceed --anneal-blocks ({args.anneal_blocks})")
+    if args.anneal_blocks > 63:
+        raise UsageError(f"--anneal-blocks must be at most 63, got {args.anneal_blocks}")
+    if args.output is not None:
+        folder = os.path.dirname(os.path.abspath(args.output))
+        if not os.path.isdir(folder):
+            raise UsageError(f"cannot write {args.output}: no folder {folder}")
+    evaluations = 20_000 if args.budget_evaluations is None and args.budget_seconds is None else args.budget_evaluations
+    record = search(args.figure, seed=args.seed, max_blocks=args.max_blocks, anneal_blocks=args.anneal_blocks,
+                    budget_evaluations=evaluations, budget_seconds=args.budget_seconds,
+                    progress=not args.no_progress)
+    if args.output is not None:
+        save(record, args.output)
+    lines = [f"tie rule: {record['tie_rule']}"]
+    for name, w in record["worlds"].items():
+        cells = " ".join(f"{r},{c}" for r, c in w["blocks"]) or "(empty)"
+        res = ", ".join(f"{k} {v:+.2f}" for k, v in w["residuals"].items())
+        lines.append(f"{name}: {cells}  {'matches' if w['matches'] else 'differs'} ({res}); "
+                     f"{w['matching_classes']} matching classes found")
+    for k, v in record.get("cross", {}).get("residuals", {}).items():
+        lines.append(f"{k}: {record['cross']['values'][k]:.3f} ({v:+.2f})")
+    if args.output is not None:
+        lines.append(f"wrote {args.output}")
+    return record, "\n".join(lines)
+
+
+COMMANDS = {"world": cmd_world, "generalize": cmd_generalize, "rank": cmd_rank, "recover": cmd_recover}
 
 
 def main(argv=None) -> int:

@@ -11,7 +11,12 @@ import numpy as np
 from .mdp import ACCURACY, GAMMA, MDP, Environment, action_values, check_policy, evaluate, value_iteration
 
 TIES = ("exact", "value-iteration")
-TIE_RULES = ("first", "last")
+# A tie rule is a preference order over the actions (forward, left, right = 0, 1, 2):
+# pi* takes the most preferred optimal action. "first" and "last" are the
+# orders forward-left-right and right-left-forward; the other four are named.
+PREFERENCES = {"first": (0, 1, 2), "last": (2, 1, 0), "forward-right-left": (0, 2, 1),
+               "left-forward-right": (1, 0, 2), "left-right-forward": (1, 2, 0), "right-forward-left": (2, 0, 1)}
+TIE_RULES = tuple(PREFERENCES)
 EXACT_TOLERANCE = 1e-9
 
 
@@ -74,12 +79,15 @@ def optimal_policy(mdp: MDP, gamma: float = GAMMA, *, tie_rule: str = "first", *
     """A deterministic optimal policy :math:`\\pi^*`: one action of A*(s).
 
     ``tie_rule="first"`` takes the first optimal action in the order
-    forward, left, right; ``"last"`` the last.
+    forward, left, right; ``"last"`` the last. The other rules of
+    :data:`TIE_RULES` name the preference order outright, such as
+    ``"left-forward-right"``.
     """
     if tie_rule not in TIE_RULES:
-        raise ValueError(f"tie_rule must be one of {TIE_RULES}, got {tie_rule!r}")
+        raise ValueError(f"tie_rule must be one of {', '.join(TIE_RULES)}, got {tie_rule!r}")
     mask = optimal_actions(mdp, gamma, **ties)
-    pick = mask.argmax(1) if tie_rule == "first" else mask.shape[1] - 1 - mask[:, ::-1].argmax(1)
+    order = np.array(PREFERENCES[tie_rule])
+    pick = order[mask[:, order].argmax(1)]
     return np.eye(mask.shape[1])[pick]
 
 

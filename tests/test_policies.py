@@ -64,6 +64,18 @@ def test_tie_rules_pick_first_or_last_optimal_action():
     assert last[s].argmax() == np.flatnonzero(mask[s])[-1]
 
 
+def test_every_tie_rule_takes_its_most_preferred_optimal_action():
+    from robo.policies import PREFERENCES
+    m = realize(World())
+    mask = optimal_actions(m)
+    for rule, order in PREFERENCES.items():
+        pi = optimal_policy(m, tie_rule=rule)
+        assert np.all(pi.sum(1) == 1) and np.all(mask[np.arange(m.n_states), pi.argmax(1)])
+        for s in range(m.n_states):  # no optimal action is preferred to the one taken
+            taken = order.index(int(pi[s].argmax()))
+            assert not any(mask[s, a] for a in order[:taken])
+
+
 def test_value_iteration_ties_are_an_option():
     m = realize(World(((1, 3),)))
     assert optimal_actions(m, ties="value-iteration").shape == (m.n_states, 3)

@@ -1,0 +1,840 @@
+r"""Recovering the lost figures: blockworlds consistent with every number the paper prints for Figs. 2 and 3.
+
+Fig. 2, the sample world of Example 1, and Fig. 3, the worlds of the
+realizations B1, B2 and B3 of Examples 2-4, are lost. The text still prints,
+for each of these worlds, :math:`V(\pi^*)` and :math:`V(\pi^{rand})`, and for
+B1, B2 and the empty world B0 the utilities of one world's extended optimal
+policies in another (Tables (1), (2) and Example 3). This module searches
+block layouts for worlds that reproduce them.
+
+A candidate's *residual* on a printed number ``p`` with ``d`` decimals is
+``(x - p) * 10**d``, in units of the last printed digit. It *matches* when
+``round(x, d) == p``; its *distance* is its largest absolute residual.
+
+Every world's own numbers are invariant under the symmetry of the square
+(rotations leave a realization identical, mirrors mirror it), so the search
+runs over symmetry classes and uniqueness is counted in classes. A cross
+number, one world's policy scored in another, is invariant only under a
+symmetry applied to both worlds, or a rotation of either; so the candidate
+triples (B1, B2, B3) are compared with B3 in both of its chiralities.
+
+The search (:func:`search`) has two methods, chosen by measurement (see
+``benchmarks/recover.py``):
+
+- ``exhaustive``: every layout of 0, 1, ..., ``max_blocks`` blocks, one per
+  symmetry class; exact, and so it also counts how unique a match is. The
+  random policy's utility, one sparse solve, screens the candidates before
+  value iteration.
+- ``anneal``: simulated annealing with restarts over layouts of any size, a
+  population of chains moved together (one proposal each per step: add,
+  remove or move a block), evaluated in one batch.
+
+The worlds found are *consistent reconstructions*, not necessarily the
+original figures. :func:`load` returns the stored ones (``robo/data/recovered.json``)
+and :func:`examples_table` the published numbers of Examples 1-4 beside the
+ones they reproduce.
+"""
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from . import batch
+from .blockworld import N_CELLS, SIZE, SimulatorOptions, World
+from .mdp import ACCURACY, GAMMA, utility, value_iteration
+from .policies import TIE_RULES, extend, optimal_policy, random_optimal_policy, random_policy, restrict
+from .realization import Realization, observe, realize
+from .rewards import RewardFunction
+from .symmetry import CELL_PERMUTATIONS, transform
+
+DATA = "recovered.json"
+FIGURES = ("fig2", "fig3", "all")
+WORLDS = ("fig2", "B1", "B2", "B3")  # the lost worlds; B0 is the empty world
+METHODS = ("exhaustive", "anneal")
+MIRROR = 4  # the symmetry element of a left-right mirror (robo.symmetry)
+
+
+# --- The printed numbers ------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Target:
+    """A number the paper prints about the lost worlds.
+
+    ``policy`` is ``"optimal"`` (:math:`\\pi^*`), ``"random"`` (:math:`\\pi^{rand}`)
+    or ``"random_optimal"`` (:math:`\\pi^{rand*}`) of world ``source``, extended and
+    scored in world ``world`` (``source == world`` for a world's own numbers).
+    """
+
+    key: str
+    section: str
+    world: str
+    policy: str
+    source: str
+    published: float
+    decimals: int = 3
+
+    @property
+    def own(self) -> bool:
+        return self.source == self.world
+
+    def residual(self, value: float) -> float:
+        return (float(value) - self.published) * 10 ** self.decimals
+
+    def matches(self, value: float) -> bool:
+        return round(float(value), self.decimals) == round(self.published, self.decimals)
+
+
+TARGETS = (
+    Target("fig2_optimal", "Ex. 1", "fig2", "optimal", "fig2", 18.511),
+    Target("fig2_random", "Ex. 1", "fig2", "random", "fig2", -4.712),
+    Target("B1_optimal", "Table (1)", "B1", "optimal", "B1", 18.448),
+    Target("B1_random", "Table (1)", "B1", "random", "B1", -6.060),
+    Target("B2_optimal", "Table (1)", "B2", "optimal", "B2", 18.877),
+    Target("B2_random", "Table (1)", "B2", "random", "B2", -4.873),
+    Target("B3_optimal", "Table (1)", "B3", "optimal", "B3", 18.951),
+    Target("B3_random", "Table (1)", "B3", "random", "B3", -3.678),
+    Target("pi1_in_B2", "Table (1)", "B2", "optimal", "B1", 15.190),
+    Target("pi1_in_B3", "Table (1)", "B3", "optimal", "B1", 3.081),
+    Target("pi1_rand_in_B2", "Table (2)", "B2", "random_optimal", "B1", 15.166),
+    Target("pi1_rand_in_B3", "Table (2)", "B3", "random_optimal", "B1", 3.202),
+    Target("pi0_in_B2", "Ex. 3", "B2", "optimal", "B0", 9.360),
+    Target("pi2_in_B0", "Ex. 3", "B0", "optimal", "B2", 19.264),
+)
+TARGET = {t.key: t for t in TARGETS}
+
+
+def own_targets(world: str) -> tuple[Target, Target]:
+    """The optimal and random utilities printed for ``world`` itself."""
+    if world not in WORLDS:
+        raise ValueError(f"unknown world {world!r}: use one of {', '.join(WORLDS)}")
+    return TARGET[f"{world}_optimal"], TARGET[f"{world}_random"]
+
+
+CROSS_TARGETS = tuple(t for t in TARGETS if not t.own)
+
+
+# --- Evaluating many candidate layouts at once -----------------------------------------------------
+
+def worlds_of(layouts) -> list[World]:
+    """Layouts as cell numbers ``row * 8 + col`` (rows of an int array, or lists) -> worlds."""
+    return [World(tuple(divmod(int(c), SIZE) for c in cells)) for cells in layouts]
+
+
+def cells_of(world: World) -> tuple[int, ...]:
+    return tuple(r * SIZE + c for r, c in world.blocks)
+
+
+def canonical(cells: Iterable[int]) -> tuple[int, ...]:
+    """The least image of a layout under the symmetry of the square: one name per class."""
+    cells = np.asarray(list(cells), np.int64)
+    if cells.size == 0:
+        return ()
+    return min(tuple(sorted(int(x) for x in CELL_PERMUTATIONS[g][cells])) for g in range(8))
+
+
+def canonical_layouts(n_blocks: int, chunk: int = 200_000):
+    """Every layout of ``n_blocks`` blocks, one per symmetry class (its least image), in chunks.
+
+    Yields int arrays of shape ``(M, n_blocks)`` of sorted cell numbers, in
+    lexicographic order.
+    """
+    if not 0 <= n_blocks < N_CELLS:
+        raise ValueError(f"a layout has 0..{N_CELLS - 1} blocks, got {n_blocks}")
+    if n_blocks == 0:
+        yield np.zeros((1, 0), np.int64)
+        return
+    weights = N_CELLS ** np.arange(n_blocks - 1, -1, -1)
+    combos = itertools.combinations(range(N_CELLS), n_blocks)
+    while True:
+        flat = np.fromiter(itertools.chain.from_iterable(itertools.islice(combos, chunk)), np.int64)
+        if flat.size == 0:
+            return
+        cells = flat.reshape(-1, n_blocks)
+        key = cells @ weights
+        images = np.sort(CELL_PERMUTATIONS[:, cells], axis=-1) @ weights
+        yield cells[key == images.min(0)]
+
+
+def n_classes(n_blocks: int) -> int:
+    """How many symmetry classes of layouts with ``n_blocks`` blocks there are (Burnside's lemma)."""
+    total = 0
+    for perm in CELL_PERMUTATIONS:
+        cycles, seen = [], np.zeros(N_CELLS, bool)
+        for c in range(N_CELLS):
+            length = 0
+            while not seen[c]:
+                seen[c], c, length = True, perm[c], length + 1
+            if length:
+                cycles.append(length)
+        # layouts fixed by perm: unions of whole cycles with n_blocks cells in all
+        ways = [1] + [0] * n_blocks  # ways[j]: choices of cycles holding j cells
+        for length in cycles:
+            ways = [ways[j] + (ways[j - length] if j >= length else 0) for j in range(n_blocks + 1)]
+        total += ways[n_blocks]
+    return total // 8
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The readings the numbers are computed under (the defaults reproduce the paper)."""
+
+    options: SimulatorOptions = SimulatorOptions()
+    reward: RewardFunction = RewardFunction()
+    gamma: float = GAMMA
+    accuracy: float = ACCURACY
+
+
+def random_utilities(m: batch.UnionMDP, gamma: float = GAMMA, exact: bool = True) -> np.ndarray:
+    """:math:`V(\\pi^{rand})` of every member of a union, shape ``(W,)``.
+
+    ``exact=False`` solves by BiCGSTAB to a relative residual of 1e-10 (about
+    twice as fast; good to about 1e-8), for screening.
+    """
+    uniform = np.full((m.n_states, m.n_actions), 1.0 / m.n_actions)
+    if exact:
+        return m.means(batch.evaluate(m, uniform, gamma))
+    P_pi, r_pi = m.policy_matrix(uniform)
+    A = sp.identity(m.n_states, format="csr") - gamma * P_pi
+    v, info = sla.bicgstab(A, r_pi, rtol=1e-10, atol=0.0)
+    if info != 0:  # pragma: no cover - (I - gamma P) is well conditioned
+        v = batch.evaluate(m, uniform, gamma)
+    return m.means(v)
+
+
+def own_numbers(worlds: Sequence[World], settings: Settings = Settings(), screen: Callable | None = None,
+                exact: bool = True) -> dict:
+    """|S_E|, :math:`V(\\pi^*)` and :math:`V(\\pi^{rand})` of every world, batched.
+
+    :math:`V(\\pi^*)` is the mean of value iteration's V (the paper's
+    computation; within about 2e-5 of the exact optimum). ``screen`` (a
+    function of the random utilities returning a mask) limits value iteration
+    to the worlds it keeps; the others get NaN. Returns arrays of shape ``(W,)``
+    keyed ``n_states``, ``optimal`` and ``random``.
+    """
+    R = observe(list(worlds), settings.options, settings.reward)
+    m = batch.union(R)
+    rand = random_utilities(m, settings.gamma, exact)
+    optimal = np.full(len(R), np.nan)
+    keep = np.ones(len(R), bool) if screen is None else np.asarray(screen(rand), bool)
+    if keep.any():
+        sub = R.subset(np.flatnonzero(keep))
+        ms = batch.union(sub)
+        optimal[keep] = ms.means(batch.value_iteration(ms, settings.gamma, settings.accuracy).v)
+    return {"n_states": R.n_states.copy(), "optimal": optimal, "random": rand}
+
+
+# --- Cross numbers: one world's extended policy scored in another -------------------------------------
+
+def policy_of(m: Realization, kind: str, tie_rule: str = "first", gamma: float = GAMMA) -> np.ndarray:
+    """World ``m``'s optimal, random optimal or random policy, extended to the state action space."""
+    if kind == "optimal":
+        pi = optimal_policy(m, gamma, tie_rule=tie_rule)
+    elif kind == "random_optimal":
+        pi = random_optimal_policy(m, gamma)
+    elif kind == "random":
+        pi = random_policy(m.n_states)
+    else:
+        raise ValueError(f"policy must be 'optimal', 'random_optimal' or 'random', got {kind!r}")
+    return extend(pi, m.environment)
+
+
+def score(policy: np.ndarray, m: Realization, gamma: float = GAMMA) -> float:
+    """:math:`V(\\pi)` in realization ``m`` of a policy for the state action space."""
+    return utility(m, restrict(policy, m.environment), gamma)
+
+
+def numbers(worlds: dict, tie_rule: str = "first", settings: Settings = Settings(), keys=None) -> dict:
+    """Every printed number of :data:`TARGETS` computable from the given worlds, one at a time.
+
+    ``worlds`` maps names of :data:`WORLDS` to worlds (B0 is always the empty
+    world). A target needs its world and its source. :math:`V(\\pi^*)` is value
+    iteration's mean; every other utility is exact.
+    """
+    worlds = {"B0": World(), **worlds}
+    keys = [t.key for t in TARGETS] if keys is None else list(keys)
+    models, policies, out = {}, {}, {}
+
+    def model(name):
+        if name not in models:
+            models[name] = realize(worlds[name], settings.options, settings.reward)
+        return models[name]
+
+    for key in keys:
+        t = TARGET[key]
+        if t.world not in worlds or t.source not in worlds:
+            continue
+        if t.own and t.policy == "optimal":
+            out[key] = value_iteration(model(t.world), settings.gamma, settings.accuracy).utility
+            continue
+        if (t.source, t.policy) not in policies:
+            policies[t.source, t.policy] = policy_of(model(t.source), t.policy, tie_rule, settings.gamma)
+        out[key] = score(policies[t.source, t.policy], model(t.world), settings.gamma)
+    return out
+
+
+def residuals(values: dict) -> dict:
+    """Residual of each value in units of its printed last digit."""
+    return {k: TARGET[k].residual(v) for k, v in values.items()}
+
+
+def distance(values: dict) -> float:
+    """The largest absolute residual (0 for no values)."""
+    return max((abs(r) for r in residuals(values).values()), default=0.0)
+
+
+def all_match(values: dict) -> bool:
+    return all(TARGET[k].matches(v) for k, v in values.items())
+
+
+# --- The objective of the search, batched -------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class Objective:
+    """The distance of candidate layouts to the printed numbers of world ``world``.
+
+    The targets are the world's own two numbers; for ``"B1"`` with
+    ``partners`` (worlds for B2 and B3), also the scores of its random optimal
+    policy in them (Table (2)), each partner taken in the chirality that fits
+    better. Evaluation is staged: a candidate whose random utility alone is
+    already at least ``threshold`` away is not solved further, and its
+    distance is that lower bound.
+    """
+
+    world: str
+    settings: Settings = Settings()
+    partners: dict | None = None
+
+    def __post_init__(self):
+        own_targets(self.world)
+        if self.partners is not None:
+            if self.world != "B1" or set(self.partners) - {"B2", "B3"}:
+                raise ValueError("partners are B2 and/or B3, for the search of B1")
+            names = sorted(self.partners)
+            images = [w for n in names for w in (self.partners[n], transform(self.partners[n], MIRROR))]
+            object.__setattr__(self, "_names", names)
+            object.__setattr__(self, "_partner_models", observe(images, self.settings.options, self.settings.reward))
+
+    @property
+    def targets(self) -> tuple[Target, ...]:
+        extra = tuple(TARGET[f"pi1_rand_in_{n}"] for n in getattr(self, "_names", ()))
+        return own_targets(self.world) + extra
+
+    def __call__(self, worlds: Sequence[World], threshold=None) -> tuple[np.ndarray, np.ndarray, dict]:
+        """``(distance, complete, values)`` for each world; ``values`` maps target keys to arrays (NaN if not computed)."""
+        s = self.settings
+        n = len(worlds)
+        threshold = np.full(n, np.inf) if threshold is None else np.broadcast_to(threshold, (n,))
+        opt, rand = own_targets(self.world)
+        R = observe(list(worlds), s.options, s.reward)
+        m = batch.union(R)
+        values = {t.key: np.full(n, np.nan) for t in self.targets}
+        values[rand.key] = random_utilities(m, s.gamma, exact=False)
+        dist = np.abs(values[rand.key] - rand.published) * 10 ** rand.decimals
+        todo = np.flatnonzero(dist < threshold)
+        if todo.size:
+            sub = R.subset(todo)
+            ms = batch.union(sub)
+            values[opt.key][todo] = ms.means(batch.value_iteration(ms, s.gamma, s.accuracy).v)
+            dist[todo] = np.maximum(dist[todo], np.abs(values[opt.key][todo] - opt.published) * 10 ** opt.decimals)
+            if self.partners is not None:
+                todo = todo[dist[todo] < threshold[todo]]
+                if todo.size:
+                    sub = R.subset(todo)
+                    pol = batch.extend(batch.random_optimal_policies(batch.union(sub), s.gamma), sub)
+                    U = batch.cross_utilities(pol, self._partner_models, s.gamma)  # (k, 2 * partners)
+                    for j, name in enumerate(self._names):
+                        t = TARGET[f"pi1_rand_in_{name}"]
+                        pair = np.abs(U[:, 2 * j:2 * j + 2] - t.published) * 10 ** t.decimals
+                        values[t.key][todo] = U[np.arange(todo.size), 2 * j + pair.argmin(1)]
+                        dist[todo] = np.maximum(dist[todo], pair.min(1))
+        complete = np.all([~np.isnan(v) for v in values.values()], axis=0)
+        return dist, complete, values
+
+
+# --- Search methods -------------------------------------------------------------------------------------
+
+@dataclass
+class Found:
+    """What a search found for one world: the best candidates (by distance) and every full match."""
+
+    world: str
+    best: dict = field(default_factory=dict)  # canonical cells -> (distance, values)
+    matches: dict = field(default_factory=dict)  # canonical cells -> values
+    evaluations: int = 0
+    seconds: float = 0.0
+    keep: int = 20
+
+    def add(self, layouts, dist, complete, values, targets) -> None:
+        for i in np.flatnonzero(complete):
+            key = canonical(layouts[i])
+            vals = {k: float(v[i]) for k, v in values.items()}
+            if all(TARGET[k].matches(x) for k, x in vals.items()) and all(k in vals for k in (t.key for t in targets)):
+                self.matches[key] = vals
+            if len(self.best) < self.keep or dist[i] < max(d for d, _ in self.best.values()):
+                self.best[key] = (float(dist[i]), vals)
+                if len(self.best) > self.keep:
+                    del self.best[max(self.best, key=lambda k: self.best[k][0])]
+
+    def ranked(self) -> list[tuple[tuple[int, ...], float, dict]]:
+        return sorted(((k, d, v) for k, (d, v) in self.best.items()), key=lambda x: (x[1], len(x[0]), x[0]))
+
+
+def _progress(total, desc, enabled):
+    from tqdm.auto import tqdm
+    return tqdm(total=total, desc=desc, disable=not enabled, leave=False, unit="world")
+
+
+def exhaustive(objectives: Sequence[Objective], max_blocks: int, min_blocks: int = 0, chunk: int = 2000,
+               progress: bool = True, keep: int = 20) -> tuple[dict, dict]:
+    """Every layout of ``min_blocks..max_blocks`` blocks, one per symmetry class, scored by each objective.
+
+    The objectives share one observation of each chunk only in spirit: each
+    screens by its own random utility first, so value iteration runs only on
+    the few candidates near its target. Returns ``(found, counts)``:
+    :class:`Found` per world, and per world and block count the number of
+    classes that match every target (the uniqueness count).
+    """
+    if not 0 <= min_blocks <= max_blocks < N_CELLS:
+        raise ValueError(f"block counts must satisfy 0 <= min <= max <= {N_CELLS - 1}, got {min_blocks}..{max_blocks}")
+    found = {o.world: Found(o.world, keep=keep) for o in objectives}
+    counts = {o.world: {} for o in objectives}
+    start = time.perf_counter()
+    total = sum(n_classes(k) for k in range(min_blocks, max_blocks + 1))
+    with _progress(total, "exhaustive", progress) as bar:
+        for k in range(min_blocks, max_blocks + 1):
+            for cells in canonical_layouts(k):
+                for lo in range(0, len(cells), chunk):
+                    layouts = cells[lo:lo + chunk]
+                    worlds = worlds_of(layouts)
+                    for o in objectives:
+                        f = found[o.world]
+                        before = len(f.matches)
+                        # a match needs every residual within 1/2; screen well beyond that
+                        dist, complete, values = o(worlds, threshold=SCREEN)
+                        f.add(layouts, dist, complete, values, o.targets)
+                        f.evaluations += len(layouts)
+                        counts[o.world][k] = counts[o.world].get(k, 0) + len(f.matches) - before
+                    bar.update(len(layouts))
+    for f in found.values():
+        f.seconds = time.perf_counter() - start
+    return found, counts
+
+
+SCREEN = 20.0  # exhaustive search solves fully only candidates within 20 printed units of every target
+
+
+def _random_layout(rng: np.random.Generator, min_blocks: int, max_blocks: int) -> tuple[int, ...]:
+    k = int(rng.integers(min_blocks, max_blocks + 1))
+    return tuple(sorted(int(c) for c in rng.choice(N_CELLS, k, replace=False)))
+
+
+def _propose(cells: tuple[int, ...], rng: np.random.Generator, min_blocks: int, max_blocks: int) -> tuple[int, ...]:
+    """One random move: add a block, remove one, or move one (to a neighbouring cell or anywhere free)."""
+    moves = [m for m, ok in (("add", len(cells) < max_blocks), ("remove", len(cells) > min_blocks),
+                             ("move", len(cells) > 0)) if ok]
+    move = moves[int(rng.integers(len(moves)))]
+    occupied = set(cells)
+    free = [c for c in range(N_CELLS) if c not in occupied]
+    out = list(cells)
+    if move == "add":
+        out.append(free[int(rng.integers(len(free)))])
+    elif move == "remove":
+        out.pop(int(rng.integers(len(out))))
+    else:
+        i = int(rng.integers(len(out)))
+        r, c = divmod(out[i], SIZE)
+        near = [x for x in ((r + dr) * SIZE + c + dc for dr in (-1, 0, 1) for dc in (-1, 0, 1)
+                            if 0 <= r + dr < SIZE and 0 <= c + dc < SIZE) if x not in occupied]
+        pool = near if near and rng.random() < 0.5 else free
+        out[i] = pool[int(rng.integers(len(pool)))]
+    return tuple(sorted(out))
+
+
+def anneal(objective: Objective, seed: int = 0, budget_evaluations: int | None = None,
+           budget_seconds: float | None = None, n_chains: int = 32, min_blocks: int = 1, max_blocks: int = 12,
+           t_start: float = 200.0, t_end: float = 2.0, cycle: int = 150, stop_at_match: bool = False,
+           progress: bool = True, keep: int = 20) -> Found:
+    """Simulated annealing with restarts: ``n_chains`` chains over layouts of ``min_blocks..max_blocks`` blocks.
+
+    Each step proposes one move per chain (:func:`_propose`) and scores the
+    proposals in one batch; a proposal is accepted by the Metropolis rule at
+    temperature T (in printed units), which falls geometrically from
+    ``t_start`` to ``t_end`` over ``cycle`` steps; then every chain restarts
+    from a fresh random layout. Seeded by ``seed``; with an evaluation budget
+    the result is reproducible, with a time budget it depends on the machine.
+    """
+    if budget_evaluations is None and budget_seconds is None:
+        raise ValueError("give a budget: a number of evaluations or of seconds")
+    if budget_evaluations is not None and budget_evaluations < 1:
+        raise ValueError(f"the evaluation budget must be at least 1, got {budget_evaluations}")
+    if budget_seconds is not None and not budget_seconds > 0:
+        raise ValueError(f"the time budget must be positive, got {budget_seconds}")
+    if not 0 <= min_blocks <= max_blocks < N_CELLS or max_blocks < 1:
+        raise ValueError(f"block counts must satisfy 0 <= min <= max <= {N_CELLS - 1} and max >= 1")
+    rng = np.random.default_rng(seed)
+    found = Found(objective.world, keep=keep)
+    cache: dict[tuple, float] = {}  # canonical -> full distance
+    bound: dict[tuple, float] = {}  # canonical -> lower bound of the distance
+    start = time.perf_counter()
+    chains = [_random_layout(rng, min_blocks, max_blocks) for _ in range(n_chains)]
+    current = np.full(n_chains, np.inf)
+    step = 0
+
+    def spent() -> bool:
+        return ((budget_evaluations is not None and found.evaluations >= budget_evaluations)
+                or (budget_seconds is not None and time.perf_counter() - start >= budget_seconds))
+
+    with _progress(budget_evaluations, f"anneal {objective.world}", progress) as bar:
+        while not spent():
+            phase = (step % cycle) / max(cycle - 1, 1)
+            if step % cycle == 0 and step:
+                chains = [_random_layout(rng, min_blocks, max_blocks) for _ in range(n_chains)]
+                current[:] = np.inf
+            T = t_start * (t_end / t_start) ** phase
+            proposals = chains if np.isinf(current).all() else [_propose(c, rng, min_blocks, max_blocks) for c in chains]
+            threshold = current - T * np.log(rng.random(n_chains))  # accept if distance < threshold
+            keys = [canonical(p) for p in proposals]
+            dist = np.array([cache.get(k, np.nan) for k in keys])
+            need = [i for i, k in enumerate(keys) if np.isnan(dist[i]) and bound.get(k, -1.0) < threshold[i]]
+            if budget_evaluations is not None:
+                need = need[:budget_evaluations - found.evaluations]
+            if need:
+                layouts = [proposals[i] for i in need]
+                d, complete, values = objective(worlds_of(layouts), threshold=threshold[need])
+                found.add(layouts, d, complete, values, objective.targets)
+                found.evaluations += len(need)
+                bar.update(len(need))
+                for j, i in enumerate(need):
+                    (cache if complete[j] else bound)[keys[i]] = d[j]
+                    dist[i] = d[j]
+            for i, k in enumerate(keys):  # not evaluated: rejected by their known lower bound
+                if np.isnan(dist[i]):
+                    dist[i] = bound.get(k, np.inf)
+            accept = dist < threshold
+            chains = [p if a else c for p, c, a in zip(proposals, chains, accept)]
+            current = np.where(accept, dist, current)
+            if found.best:
+                bar.set_postfix(best=f"{min(d for d, _ in found.best.values()):.2f}", matches=len(found.matches))
+            step += 1
+            if stop_at_match and found.matches:
+                break
+    found.seconds = time.perf_counter() - start
+    return found
+
+
+# --- Choosing among candidate triples by the cross numbers -------------------------------------------
+
+def compare_triples(candidates: dict, tie_rules: Sequence[str] = TIE_RULES, settings: Settings = Settings(),
+                    progress: bool = True) -> pd.DataFrame:
+    """Every triple of candidates for B1, B2 and B3 under every tie rule, scored on the cross numbers.
+
+    ``candidates`` maps ``"B1"``, ``"B2"``, ``"B3"`` to lists of worlds. B2 and
+    B3 are tried in both chiralities (as given and mirrored). One row per
+    triple, chirality and tie rule: the worlds, the six cross numbers of
+    :data:`CROSS_TARGETS`, ``n_match`` (how many match) and ``distance``
+    (their largest residual); the best first.
+    """
+    from tqdm.auto import tqdm
+    g = settings.gamma
+    b0 = realize(World(), settings.options, settings.reward)
+    images = {name: [(w, m) for w in candidates[name] for m in dict.fromkeys([w, transform(w, MIRROR)])]
+              for name in ("B2", "B3")}
+    model = {}
+
+    def real(w):
+        if w not in model:
+            model[w] = realize(w, settings.options, settings.reward)
+        return model[w]
+
+    rows = []
+    for b1 in tqdm(candidates["B1"], desc="triples", disable=not progress, leave=False):
+        m1 = real(b1)
+        rand1 = policy_of(m1, "random_optimal", gamma=g)
+        for rule in tie_rules:
+            opt1 = policy_of(m1, "optimal", rule, g)
+            pi0 = policy_of(b0, "optimal", rule, g)
+            for b2, b2m in images["B2"]:
+                m2 = real(b2m)
+                part2 = {"pi1_in_B2": score(opt1, m2, g), "pi1_rand_in_B2": score(rand1, m2, g),
+                         "pi0_in_B2": score(pi0, m2, g), "pi2_in_B0": score(policy_of(m2, "optimal", rule, g), b0, g)}
+                for b3, b3m in images["B3"]:
+                    m3 = real(b3m)
+                    vals = {**part2, "pi1_in_B3": score(opt1, m3, g), "pi1_rand_in_B3": score(rand1, m3, g)}
+                    rows.append({"B1": b1, "B2": b2m, "B3": b3m, "tie_rule": rule, **vals,
+                                 "n_match": sum(TARGET[k].matches(v) for k, v in vals.items()),
+                                 "distance": distance(vals)})
+    table = pd.DataFrame(rows)
+    return table.sort_values(["n_match", "distance"], ascending=[False, True], kind="stable").reset_index(drop=True)
+
+
+# --- The whole search, and its record -----------------------------------------------------------------
+
+def figure_worlds(figure: str) -> tuple[str, ...]:
+    if figure not in FIGURES:
+        raise ValueError(f"unknown figure {figure!r}: use one of {', '.join(FIGURES)}")
+    return {"fig2": ("fig2",), "fig3": ("B1", "B2", "B3"), "all": WORLDS}[figure]
+
+
+def _blocks(world: World) -> list[list[int]]:
+    return [list(c) for c in world.blocks]
+
+
+def _world(blocks) -> World:
+    return World(tuple(tuple(c) for c in blocks))
+
+
+def search(figure: str = "all", seed: int = 0, max_blocks: int = 4, budget_evaluations: int | None = 20_000,
+           budget_seconds: float | None = None, anneal_blocks: int = 10, n_chains: int = 128,
+           n_candidates: int = 5, tie_rules: Sequence[str] = TIE_RULES, settings: Settings = Settings(),
+           progress: bool = True) -> dict:
+    """Search the lost worlds of ``figure`` and return the record :func:`save` stores.
+
+    1. Exhaustive search of every layout of up to ``max_blocks`` blocks on each
+       world's own two numbers; it counts the matching symmetry classes.
+    2. Annealing (:func:`anneal`, ``seed``) over ``max_blocks + 1 ..
+       anneal_blocks`` blocks for each world that has no match yet, the budget
+       shared equally. B1 is annealed on its own numbers and on Table (2)'s
+       scores of its random optimal policy in the B2 and B3 found.
+    3. For Fig. 3, every triple of the candidates (the matches, else the
+       ``n_candidates`` nearest) under every tie rule is scored on the cross
+       numbers (:func:`compare_triples`); the best triple and its tie rule win.
+    """
+    names = figure_worlds(figure)
+    if not 0 <= max_blocks <= anneal_blocks < N_CELLS:
+        raise ValueError(f"block counts must satisfy 0 <= max_blocks <= anneal_blocks <= {N_CELLS - 1}")
+    for rule in tie_rules:
+        if rule not in TIE_RULES:
+            raise ValueError(f"unknown tie rule {rule!r}: use {', '.join(TIE_RULES)}")
+    start = time.perf_counter()
+    found, counts = exhaustive([Objective(n, settings) for n in names], max_blocks, progress=progress)
+    record = {n: {"exhaustive": {"blocks": [0, max_blocks], "evaluations": found[n].evaluations,
+                                 "seconds": round(found[n].seconds, 1),
+                                 "matching_classes": {str(k): v for k, v in counts[n].items()}}} for n in names}
+    pending = [n for n in names if not found[n].matches]
+    budget = None if budget_evaluations is None else budget_evaluations // max(len(pending), 1)
+    seconds = None if budget_seconds is None else budget_seconds / max(len(pending), 1)
+    for i, n in enumerate(pending if max_blocks < anneal_blocks and (budget or seconds) else []):
+        partners = None
+        if n == "B1":
+            partners = {p: _world_from_key(_candidates(found[p], 1)[0]) for p in ("B2", "B3") if p in found}
+            partners = partners or None
+        objective = Objective(n, settings, partners)
+        f = anneal(objective, seed=seed + i, budget_evaluations=budget, budget_seconds=seconds, n_chains=n_chains,
+                   min_blocks=max_blocks + 1, max_blocks=anneal_blocks, progress=progress)
+        record[n]["anneal"] = {"blocks": [max_blocks + 1, anneal_blocks], "seed": seed + i,
+                               "evaluations": f.evaluations, "seconds": round(f.seconds, 1),
+                               "targets": [t.key for t in objective.targets],
+                               "matching_classes_found": len(f.matches)}
+        merged = Found(n, keep=found[n].keep)
+        merged.best = {**found[n].best, **f.best}
+        merged.matches = {**found[n].matches, **f.matches}
+        found[n] = merged
+
+    chosen = {n: _world_from_key(_candidates(found[n], 1)[0]) for n in names}
+    tie_rule, triples = "first", None
+    if "B1" in names:
+        cands = {n: [_world_from_key(k) for k in _candidates(found[n], n_candidates)] for n in ("B1", "B2", "B3")}
+        triples = compare_triples(cands, tie_rules, settings, progress)
+        best = triples.iloc[0]
+        chosen.update({"B1": best.B1, "B2": best.B2, "B3": best.B3})
+        tie_rule = best.tie_rule
+    values = numbers(chosen, tie_rule, settings)
+    out = {
+        "about": "Blockworlds consistent with the numbers the paper prints for its lost Figs. 2 and 3: "
+                 "consistent reconstructions, not necessarily the original figures.",
+        "settings": {"figure": figure, "seed": seed, "max_blocks": max_blocks, "anneal_blocks": anneal_blocks,
+                     "budget_evaluations": budget_evaluations, "budget_seconds": budget_seconds,
+                     "n_chains": n_chains, "n_candidates": n_candidates, "tie_rules": list(tie_rules),
+                     "gamma": settings.gamma, "accuracy": settings.accuracy},
+        "tie_rule": tie_rule,
+        "worlds": {},
+        "seconds": round(time.perf_counter() - start, 1),
+    }
+    for n in names:
+        own = {t.key: values[t.key] for t in own_targets(n)}
+        out["worlds"][n] = {
+            "blocks": _blocks(chosen[n]), "n_states": realize(chosen[n], settings.options, settings.reward).n_states,
+            "values": own, "residuals": residuals(own), "matches": all_match(own),
+            "search": record[n],
+            "matching_classes": len(found[n].matches),
+            "nearest": [{"blocks": _blocks(_world_from_key(k)), "distance": round(d, 4)}
+                        for k, d, _ in found[n].ranked()[:n_candidates]],
+        }
+    cross = {t.key: values[t.key] for t in CROSS_TARGETS if t.key in values}
+    if cross:
+        out["cross"] = {"values": cross, "residuals": residuals(cross),
+                        "matches": {k: TARGET[k].matches(v) for k, v in cross.items()}}
+    if triples is not None:
+        rules = triples[(triples.B1 == chosen["B1"]) & (triples.B2 == chosen["B2"]) & (triples.B3 == chosen["B3"])]
+        out["tie_rules"] = {r.tie_rule: {"n_match": int(r.n_match), "distance": round(float(r.distance), 2)}
+                            for r in rules.itertuples()}
+        out["triples"] = {"compared": len(triples), "best_n_match": int(triples.n_match.iloc[0])}
+    return json.loads(json.dumps(out, default=_plain))  # plain JSON values only
+
+
+def _candidates(found: Found, n: int) -> list[tuple[int, ...]]:
+    """The matches (fewest blocks first), else the ``n`` nearest candidates."""
+    if found.matches:
+        return sorted(found.matches, key=lambda k: (len(k), k))[:n]
+    return [k for k, _, _ in found.ranked()[:n]]
+
+
+def _world_from_key(cells) -> World:
+    return worlds_of([cells])[0]
+
+
+def save(record: dict, path) -> None:
+    """Write the record as JSON atomically (temp file, then rename)."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".recovered-", suffix=".json")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(record, f, indent=1, default=_plain)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def _plain(x):
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    raise TypeError(f"cannot store {type(x).__name__}")
+
+
+# --- The stored reconstructions, for the book ---------------------------------------------------------
+
+@dataclass(frozen=True)
+class Recovered:
+    """The stored reconstructions: the worlds by name (fig2, B0, B1, B2, B3), the tie rule and the full record."""
+
+    worlds: dict
+    tie_rule: str
+    record: dict
+
+    def __getitem__(self, name: str) -> World:
+        return self.worlds[name]
+
+
+def load(path=None) -> Recovered:
+    """The stored layouts (``robo/data/recovered.json``, or ``path``)."""
+    if path is None:
+        text = resources.files("robo").joinpath("data", DATA).read_text()
+    else:
+        with open(path) as f:
+            text = f.read()
+    record = json.loads(text)
+    worlds = {"B0": World(), **{n: _world(w["blocks"]) for n, w in record["worlds"].items()}}
+    return Recovered(worlds, record["tie_rule"], record)
+
+
+# Every cell of Example 1 and Tables (1), (2) and Example 3 that needs a lost world:
+# (scorecard key, section, row, column, world scored in, policy, its source world, published).
+CELLS = (
+    ("fig2_optimal", "Ex. 1", "Fig. 2", "π*", "fig2", "own_optimal", "fig2", 18.511),
+    ("fig2_random", "Ex. 1", "Fig. 2", "π_rand", "fig2", "random", "fig2", -4.712),
+    ("table1_B1_pi1", "Table (1)", "B1", "π1*", "B1", "optimal", "B1", 18.448),
+    ("table1_B1_own", "Table (1)", "B1", "πi*", "B1", "own_optimal", "B1", 18.448),
+    ("table1_B1_rand", "Table (1)", "B1", "πi_rand", "B1", "random", "B1", -6.060),
+    ("table1_B2_pi1", "Table (1)", "B2", "π1*", "B2", "optimal", "B1", 15.190),
+    ("table1_B2_own", "Table (1)", "B2", "πi*", "B2", "own_optimal", "B2", 18.877),
+    ("table1_B2_rand", "Table (1)", "B2", "πi_rand", "B2", "random", "B2", -4.873),
+    ("table1_B3_pi1", "Table (1)", "B3", "π1*", "B3", "optimal", "B1", 3.081),
+    ("table1_B3_own", "Table (1)", "B3", "πi*", "B3", "own_optimal", "B3", 18.951),
+    ("table1_B3_rand", "Table (1)", "B3", "πi_rand", "B3", "random", "B3", -3.678),
+    ("table2_B1_pi1", "Table (2)", "B1", "π1^rand*", "B1", "random_optimal", "B1", 18.448),
+    ("table2_B1_own", "Table (2)", "B1", "πi*", "B1", "own_optimal", "B1", 18.448),
+    ("table2_B1_rand", "Table (2)", "B1", "πi_rand", "B1", "random", "B1", -6.060),
+    ("table2_B2_pi1", "Table (2)", "B2", "π1^rand*", "B2", "random_optimal", "B1", 15.166),
+    ("table2_B2_own", "Table (2)", "B2", "πi*", "B2", "own_optimal", "B2", 18.877),
+    ("table2_B2_rand", "Table (2)", "B2", "πi_rand", "B2", "random", "B2", -4.873),
+    ("table2_B3_pi1", "Table (2)", "B3", "π1^rand*", "B3", "random_optimal", "B1", 3.202),
+    ("table2_B3_own", "Table (2)", "B3", "πi*", "B3", "own_optimal", "B3", 18.951),
+    ("table2_B3_rand", "Table (2)", "B3", "πi_rand", "B3", "random", "B3", -3.678),
+    ("example3_B2_pi2", "Ex. 3", "B2", "π2*", "B2", "optimal", "B2", 18.877),
+    ("example3_B2_pi0", "Ex. 3", "B2", "π0*", "B2", "optimal", "B0", 9.360),
+    ("example3_B2_rand", "Ex. 3", "B2", "πi_rand", "B2", "random", "B2", -4.873),
+    ("example3_B0_pi2", "Ex. 3", "B0", "π2*", "B0", "optimal", "B2", 19.264),
+    ("example3_B0_pi0", "Ex. 3", "B0", "π0*", "B0", "optimal", "B0", 19.264),
+    ("example3_B0_rand", "Ex. 3", "B0", "πi_rand", "B0", "random", "B0", -4.473),
+)
+
+
+def examples_table(recovered: Recovered | None = None, settings: Settings = Settings()) -> pd.DataFrame:
+    """Examples 1-4 and Tables (1), (2) with the recovered worlds: published beside reproduced.
+
+    One row per printed cell: ``key`` (the scorecard's), ``section``, ``row``,
+    ``column``, ``published``, ``reproduced``, ``residual`` (in printed units)
+    and ``matches`` (equal at the printed precision). ``πi*`` is value
+    iteration's mean of V*; π* the extended deterministic optimal policy under
+    the stored tie rule.
+    """
+    recovered = load() if recovered is None else recovered
+    models, policies, rows = {}, {}, []
+    g = settings.gamma
+
+    def model(name):
+        if name not in models:
+            models[name] = realize(recovered[name], settings.options, settings.reward)
+        return models[name]
+
+    for key, section, row, column, world, policy, source, published in CELLS:
+        if world not in recovered.worlds or source not in recovered.worlds:
+            value = np.nan
+        elif policy == "own_optimal":
+            value = value_iteration(model(world), g, settings.accuracy).utility
+        else:
+            if (source, policy) not in policies:
+                policies[source, policy] = policy_of(model(source), policy, recovered.tie_rule, g)
+            value = score(policies[source, policy], model(world), g)
+        rows.append({"key": key, "section": section, "row": row, "column": column, "published": published,
+                     "reproduced": value, "residual": (value - published) * 1000,
+                     "matches": bool(round(value, 3) == published) if not np.isnan(value) else False})
+    return pd.DataFrame(rows)
+
+
+def plot_world(world: World, ax=None, title: str | None = None):
+    """Draw a world: the wall ring and the blocks dark, free cells light. Returns the Axes."""
+    import matplotlib.pyplot as plt
+    if ax is None:
+        _, ax = plt.subplots(figsize=(2.4, 2.4))
+    grid = np.pad(world.occupancy, 1, constant_values=True)
+    ax.imshow(grid, cmap="Greys", vmin=0, vmax=1.4)
+    ax.set_xticks(np.arange(-0.5, SIZE + 2, 1), minor=True)
+    ax.set_yticks(np.arange(-0.5, SIZE + 2, 1), minor=True)
+    ax.grid(which="minor", color="white", linewidth=0.5)
+    ax.tick_params(which="both", length=0, labelbottom=False, labelleft=False)
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def plot_recovered(recovered: Recovered | None = None, axes=None):
+    """The recovered worlds fig2, B1, B2, B3 side by side. Returns the Axes."""
+    import matplotlib.pyplot as plt
+    recovered = load() if recovered is None else recovered
+    names = [n for n in WORLDS if n in recovered.worlds]
+    if axes is None:
+        _, axes = plt.subplots(1, len(names), figsize=(2.4 * len(names), 2.6))
+    axes = np.atleast_1d(axes)
+    for ax, n in zip(axes, names):
+        plot_world(recovered[n], ax, {"fig2": "Fig. 2 (reconstructed)"}.get(n, f"{n} (reconstructed)"))
+    return axes
