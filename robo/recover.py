@@ -334,13 +334,17 @@ class Objective:
     def __call__(self, worlds: Sequence[World], threshold=None) -> tuple[np.ndarray, np.ndarray, dict]:
         """``(distance, complete, values)`` for each world; ``values`` maps target keys to arrays (NaN if not computed)."""
         s = self.settings
-        n = len(worlds)
+        R = observe(list(worlds), s.options, s.reward)
+        return self.scored(R, random_utilities(batch.union(R), s.gamma, exact=False), threshold)
+
+    def scored(self, R, random: np.ndarray, threshold=None) -> tuple[np.ndarray, np.ndarray, dict]:
+        """:meth:`__call__` for realizations ``R`` already observed, with their random utilities."""
+        s = self.settings
+        n = len(R)
         threshold = np.full(n, np.inf) if threshold is None else np.broadcast_to(threshold, (n,))
         opt, rand = own_targets(self.world)
-        R = observe(list(worlds), s.options, s.reward)
-        m = batch.union(R)
         values = {t.key: np.full(n, np.nan) for t in self.targets}
-        values[rand.key] = random_utilities(m, s.gamma, exact=False)
+        values[rand.key] = np.asarray(random, float)
         dist = np.abs(values[rand.key] - rand.published) * 10 ** rand.decimals
         todo = np.flatnonzero(dist < threshold)
         if todo.size:
@@ -387,6 +391,10 @@ class Found:
                 if len(self.best) > self.keep:
                     del self.best[max(self.best, key=lambda k: self.best[k][0])]
 
+    def cutoff(self) -> float:
+        """The distance a candidate must beat to enter :attr:`best` (infinite while it is not full)."""
+        return max(d for d, _ in self.best.values()) if len(self.best) >= self.keep else np.inf
+
     def ranked(self) -> list[tuple[tuple[int, ...], float, dict]]:
         return sorted(((k, d, v) for k, (d, v) in self.best.items()), key=lambda x: (x[1], len(x[0]), x[0]))
 
@@ -400,14 +408,16 @@ def exhaustive(objectives: Sequence[Objective], max_blocks: int, min_blocks: int
                progress: bool = True, keep: int = 20) -> tuple[dict, dict]:
     """Every layout of ``min_blocks..max_blocks`` blocks, one per symmetry class, scored by each objective.
 
-    The objectives share one observation of each chunk only in spirit: each
-    screens by its own random utility first, so value iteration runs only on
-    the few candidates near its target. Returns ``(found, counts)``:
+    Each objective screens by its random utility first, so value iteration
+    runs only on candidates that may still enter its ``keep`` nearest.
+    Returns ``(found, counts)``:
     :class:`Found` per world, and per world and block count the number of
     classes that match every target (the uniqueness count).
     """
     if not 0 <= min_blocks <= max_blocks < N_CELLS:
         raise ValueError(f"block counts must satisfy 0 <= min <= max <= {N_CELLS - 1}, got {min_blocks}..{max_blocks}")
+    if len({o.settings for o in objectives}) > 1:
+        raise ValueError("the objectives of one exhaustive search share their settings")
     found = {o.world: Found(o.world, keep=keep) for o in objectives}
     counts = {o.world: {} for o in objectives}
     start = time.perf_counter()
@@ -417,12 +427,14 @@ def exhaustive(objectives: Sequence[Objective], max_blocks: int, min_blocks: int
             for cells in canonical_layouts(k):
                 for lo in range(0, len(cells), chunk):
                     layouts = cells[lo:lo + chunk]
-                    worlds = worlds_of(layouts)
+                    s = objectives[0].settings
+                    R = observe(worlds_of(layouts), s.options, s.reward)  # observed and solved once for all
+                    rand = random_utilities(batch.union(R), s.gamma, exact=False)
                     for o in objectives:
                         f = found[o.world]
                         before = len(f.matches)
-                        # a match needs every residual within 1/2; screen well beyond that
-                        dist, complete, values = o(worlds, threshold=SCREEN)
+                        # only candidates that may enter the best list are solved in full
+                        dist, complete, values = o.scored(R, rand, threshold=max(f.cutoff(), 1.0))
                         f.add(layouts, dist, complete, values, o.targets)
                         f.evaluations += len(layouts)
                         counts[o.world][k] = counts[o.world].get(k, 0) + len(f.matches) - before
@@ -430,9 +442,6 @@ def exhaustive(objectives: Sequence[Objective], max_blocks: int, min_blocks: int
     for f in found.values():
         f.seconds = time.perf_counter() - start
     return found, counts
-
-
-SCREEN = 20.0  # exhaustive search solves fully only candidates within 20 printed units of every target
 
 
 def _random_layout(rng: np.random.Generator, min_blocks: int, max_blocks: int) -> tuple[int, ...]:
@@ -464,15 +473,15 @@ def _propose(cells: tuple[int, ...], rng: np.random.Generator, min_blocks: int, 
 
 def anneal(objective: Objective, seed: int = 0, budget_evaluations: int | None = None,
            budget_seconds: float | None = None, n_chains: int = 32, min_blocks: int = 1, max_blocks: int = 12,
-           t_start: float = 200.0, t_end: float = 2.0, cycle: int = 150, stop_at_match: bool = False,
+           t_start: float = 100.0, t_end: float = 1.0, cycle: int = 40, stop_at_match: bool = False,
            progress: bool = True, keep: int = 20) -> Found:
     """Simulated annealing with restarts: ``n_chains`` chains over layouts of ``min_blocks..max_blocks`` blocks.
 
     Each step proposes one move per chain (:func:`_propose`) and scores the
     proposals in one batch; a proposal is accepted by the Metropolis rule at
     temperature T (in printed units), which falls geometrically from
-    ``t_start`` to ``t_end`` over ``cycle`` steps; then every chain restarts
-    from a fresh random layout. Seeded by ``seed``; with an evaluation budget
+    ``t_start`` to ``t_end`` over ``cycle`` steps; then every chain restarts,
+    half from a fresh random layout and half from one of the best found. Seeded by ``seed``; with an evaluation budget
     the result is reproducible, with a time budget it depends on the machine.
     """
     if budget_evaluations is None and budget_seconds is None:
@@ -499,8 +508,10 @@ def anneal(objective: Objective, seed: int = 0, budget_evaluations: int | None =
     with _progress(budget_evaluations, f"anneal {objective.world}", progress) as bar:
         while not spent():
             phase = (step % cycle) / max(cycle - 1, 1)
-            if step % cycle == 0 and step:
-                chains = [_random_layout(rng, min_blocks, max_blocks) for _ in range(n_chains)]
+            if step % cycle == 0 and step:  # restart: half the chains afresh, half from the best found
+                elite = [k for k, _, _ in found.ranked() if min_blocks <= len(k) <= max_blocks]
+                chains = [elite[int(rng.integers(len(elite)))] if elite and rng.random() < 0.5
+                          else _random_layout(rng, min_blocks, max_blocks) for _ in range(n_chains)]
                 current[:] = np.inf
             T = t_start * (t_end / t_start) ** phase
             proposals = chains if np.isinf(current).all() else [_propose(c, rng, min_blocks, max_blocks) for c in chains]
@@ -542,9 +553,9 @@ def compare_triples(candidates: dict, tie_rules: Sequence[str] = TIE_RULES, sett
 
     ``candidates`` maps ``"B1"``, ``"B2"``, ``"B3"`` to lists of worlds. B2 and
     B3 are tried in both chiralities (as given and mirrored). One row per
-    triple, chirality and tie rule: the worlds, the six cross numbers of
-    :data:`CROSS_TARGETS`, ``n_match`` (how many match) and ``distance``
-    (their largest residual); the best first.
+    triple, chirality and tie rule: the worlds, their own six numbers and the
+    six cross numbers of :data:`CROSS_TARGETS`, ``n_match`` (how many of the
+    twelve match) and ``distance`` (their largest residual); the best first.
     """
     from tqdm.auto import tqdm
     g = settings.gamma
@@ -558,20 +569,29 @@ def compare_triples(candidates: dict, tie_rules: Sequence[str] = TIE_RULES, sett
             model[w] = realize(w, settings.options, settings.reward)
         return model[w]
 
+    def own(name, w):
+        m = real(w)
+        opt, rand = own_targets(name)
+        return {opt.key: value_iteration(m, g, settings.accuracy).utility,
+                rand.key: score(policy_of(m, "random", gamma=g), m, g)}
+
     rows = []
     for b1 in tqdm(candidates["B1"], desc="triples", disable=not progress, leave=False):
         m1 = real(b1)
+        own1 = own("B1", b1)
         rand1 = policy_of(m1, "random_optimal", gamma=g)
         for rule in tie_rules:
             opt1 = policy_of(m1, "optimal", rule, g)
             pi0 = policy_of(b0, "optimal", rule, g)
             for b2, b2m in images["B2"]:
                 m2 = real(b2m)
-                part2 = {"pi1_in_B2": score(opt1, m2, g), "pi1_rand_in_B2": score(rand1, m2, g),
+                part2 = {**own1, **own("B2", b2m),
+                         "pi1_in_B2": score(opt1, m2, g), "pi1_rand_in_B2": score(rand1, m2, g),
                          "pi0_in_B2": score(pi0, m2, g), "pi2_in_B0": score(policy_of(m2, "optimal", rule, g), b0, g)}
                 for b3, b3m in images["B3"]:
                     m3 = real(b3m)
-                    vals = {**part2, "pi1_in_B3": score(opt1, m3, g), "pi1_rand_in_B3": score(rand1, m3, g)}
+                    vals = {**part2, **own("B3", b3m),
+                            "pi1_in_B3": score(opt1, m3, g), "pi1_rand_in_B3": score(rand1, m3, g)}
                     rows.append({"B1": b1, "B2": b2m, "B3": b3m, "tie_rule": rule, **vals,
                                  "n_match": sum(TARGET[k].matches(v) for k, v in vals.items()),
                                  "distance": distance(vals)})
@@ -623,6 +643,7 @@ def search(figure: str = "all", seed: int = 0, max_blocks: int = 4, budget_evalu
                                  "seconds": round(found[n].seconds, 1),
                                  "matching_classes": {str(k): v for k, v in counts[n].items()}}} for n in names}
     pending = [n for n in names if not found[n].matches]
+    annealed = {}
     budget = None if budget_evaluations is None else budget_evaluations // max(len(pending), 1)
     seconds = None if budget_seconds is None else budget_seconds / max(len(pending), 1)
     for i, n in enumerate(pending if max_blocks < anneal_blocks and (budget or seconds) else []):
@@ -636,16 +657,25 @@ def search(figure: str = "all", seed: int = 0, max_blocks: int = 4, budget_evalu
         record[n]["anneal"] = {"blocks": [max_blocks + 1, anneal_blocks], "seed": seed + i,
                                "evaluations": f.evaluations, "seconds": round(f.seconds, 1),
                                "targets": [t.key for t in objective.targets],
-                               "matching_classes_found": len(f.matches)}
-        merged = Found(n, keep=found[n].keep)
-        merged.best = {**found[n].best, **f.best}
-        merged.matches = {**found[n].matches, **f.matches}
-        found[n] = merged
+                               "matching_classes_found": len(f.matches), "nearest": _nearest(f, n_candidates)}
+        annealed[n] = f
+    for n in names:
+        record[n]["exhaustive"]["nearest"] = _nearest(found[n], n_candidates)
 
-    chosen = {n: _world_from_key(_candidates(found[n], 1)[0]) for n in names}
+    def candidates(n, count):
+        keys = _candidates(found[n], count)
+        if n in annealed and not found[n].matches:
+            if len(record[n]["anneal"]["targets"]) == 2:  # same objective: the nearest of both
+                both = Found(n, best={**found[n].best, **annealed[n].best}, matches=annealed[n].matches)
+                keys = _candidates(both, count)
+            else:  # annealed on more numbers: its candidates first
+                keys = list(dict.fromkeys(_candidates(annealed[n], count) + keys))
+        return [_world_from_key(k) for k in keys]
+
+    chosen = {n: candidates(n, 1)[0] for n in names}
     tie_rule, triples = "first", None
     if "B1" in names:
-        cands = {n: [_world_from_key(k) for k in _candidates(found[n], n_candidates)] for n in ("B1", "B2", "B3")}
+        cands = {n: candidates(n, n_candidates) for n in ("B1", "B2", "B3")}
         triples = compare_triples(cands, tie_rules, settings, progress)
         best = triples.iloc[0]
         chosen.update({"B1": best.B1, "B2": best.B2, "B3": best.B3})
@@ -668,9 +698,7 @@ def search(figure: str = "all", seed: int = 0, max_blocks: int = 4, budget_evalu
             "blocks": _blocks(chosen[n]), "n_states": realize(chosen[n], settings.options, settings.reward).n_states,
             "values": own, "residuals": residuals(own), "matches": all_match(own),
             "search": record[n],
-            "matching_classes": len(found[n].matches),
-            "nearest": [{"blocks": _blocks(_world_from_key(k)), "distance": round(d, 4)}
-                        for k, d, _ in found[n].ranked()[:n_candidates]],
+            "matching_classes": len(found[n].matches) + (len(annealed[n].matches) if n in annealed else 0),
         }
     cross = {t.key: values[t.key] for t in CROSS_TARGETS if t.key in values}
     if cross:
@@ -682,6 +710,10 @@ def search(figure: str = "all", seed: int = 0, max_blocks: int = 4, budget_evalu
                             for r in rules.itertuples()}
         out["triples"] = {"compared": len(triples), "best_n_match": int(triples.n_match.iloc[0])}
     return json.loads(json.dumps(out, default=_plain))  # plain JSON values only
+
+
+def _nearest(found: Found, n: int) -> list[dict]:
+    return [{"blocks": _blocks(_world_from_key(k)), "distance": round(d, 4)} for k, d, _ in found.ranked()[:n]]
 
 
 def _candidates(found: Found, n: int) -> list[tuple[int, ...]]:
@@ -838,3 +870,50 @@ def plot_recovered(recovered: Recovered | None = None, axes=None):
     for ax, n in zip(axes, names):
         plot_world(recovered[n], ax, {"fig2": "Fig. 2 (reconstructed)"}.get(n, f"{n} (reconstructed)"))
     return axes
+
+
+def tie_breaking_scores(source: World, world: World, n_samples: int = 10_000, seed: int = 0,
+                        settings: Settings = Settings()) -> np.ndarray:
+    """Scores in ``world`` of ``source``'s deterministic optimal policies, ties broken at random.
+
+    Each sample picks, in every state of ``source`` with several optimal
+    actions, one of them uniformly (``numpy.random.default_rng(seed)``), and
+    extends the policy. Shows how far a printed cross number depends on a tie
+    rule the paper does not state. Shape ``(n_samples,)``.
+    """
+    if n_samples < 1:
+        raise ValueError(f"n_samples must be at least 1, got {n_samples}")
+    from .policies import optimal_actions
+    rng = np.random.default_rng(seed)
+    m = realize(source, settings.options, settings.reward)
+    mask = optimal_actions(m, settings.gamma)
+    n, n_actions = mask.shape
+    # a uniform choice among each state's optimal actions: the rank of a random key among them
+    keys = np.where(mask[None], rng.random((n_samples, n, n_actions)), -1.0)
+    pick = keys.argmax(-1)
+    policies = np.full((n_samples, m.space.n_states, n_actions), 1.0 / n_actions)
+    policies[:, m.states] = np.eye(n_actions)[pick]
+    target = observe([world], settings.options, settings.reward)
+    return batch.cross_utilities(policies, target, settings.gamma)[:, 0]
+
+
+def uniqueness_table(recovered: Recovered | None = None) -> pd.DataFrame:
+    """How unique each reconstruction is: one row per world and searched block count.
+
+    Columns ``world``, ``blocks`` (the block count searched), ``method``
+    (``exhaustive``: every symmetry class; ``anneal``: a sample),
+    ``evaluations`` and ``matching_classes`` (classes matching the world's
+    targets; for the annealing of B1 its own and Table (2)'s numbers).
+    """
+    recovered = load() if recovered is None else recovered
+    rows = []
+    for name, entry in recovered.record["worlds"].items():
+        ex = entry["search"]["exhaustive"]
+        for k, count in ex["matching_classes"].items():
+            rows.append({"world": name, "blocks": str(k), "method": "exhaustive", "evaluations": n_classes(int(k)),
+                         "matching_classes": int(count)})
+        an = entry["search"].get("anneal")
+        if an:
+            rows.append({"world": name, "blocks": f"{an['blocks'][0]}-{an['blocks'][1]}", "method": "anneal",
+                         "evaluations": an["evaluations"], "matching_classes": an["matching_classes_found"]})
+    return pd.DataFrame(rows)

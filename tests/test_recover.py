@@ -9,7 +9,8 @@ import pytest
 
 from robo import World
 from robo.recover import (CELLS, TARGET, Objective, anneal, canonical, canonical_layouts, examples_table,
-                          exhaustive, load, n_classes, numbers, own_targets, residuals)
+                          exhaustive, load, n_classes, numbers, own_targets, residuals,
+                          tie_breaking_scores)
 from robo.symmetry import transform
 
 
@@ -47,6 +48,15 @@ def test_examples_table_has_every_printed_cell_and_the_empty_world_matches(store
     assert (table.matches == (table.reproduced.round(3) == table.published)).all()
     b0 = table.set_index("key").loc[["example3_B0_pi0", "example3_B0_rand"]]
     assert b0.matches.all()
+
+
+def test_every_tie_breaking_of_pi2_remains_optimal_in_b0(stored):
+    # Example 3: "the optimal policy for B2 remains optimal in B0", whatever the tie rule
+    scores = tie_breaking_scores(stored["B2"], World(), n_samples=200, seed=1)
+    assert np.allclose(scores, TARGET["pi2_in_B0"].published, atol=5e-4)
+    empty = tie_breaking_scores(World(), stored["B2"], n_samples=200, seed=1)
+    assert empty.max() < TARGET["B2_optimal"].published - 1  # but not vice versa
+    assert np.ptp(empty) > 1  # and pi0*'s score in B2 depends on how its ties are broken
 
 
 def test_symmetry_classes_are_counted_and_named_consistently():
