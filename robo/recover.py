@@ -555,7 +555,8 @@ def compare_triples(candidates: dict, tie_rules: Sequence[str] = TIE_RULES, sett
     B3 are tried in both chiralities (as given and mirrored). One row per
     triple, chirality and tie rule: the worlds, their own six numbers and the
     six cross numbers of :data:`CROSS_TARGETS`, ``n_match`` (how many of the
-    twelve match) and ``distance`` (their largest residual); the best first.
+    twelve match) and ``distance`` (their largest residual); the smallest
+    distance first, more matches first among equals.
     """
     from tqdm.auto import tqdm
     g = settings.gamma
@@ -596,7 +597,7 @@ def compare_triples(candidates: dict, tie_rules: Sequence[str] = TIE_RULES, sett
                                  "n_match": sum(TARGET[k].matches(v) for k, v in vals.items()),
                                  "distance": distance(vals)})
     table = pd.DataFrame(rows)
-    return table.sort_values(["n_match", "distance"], ascending=[False, True], kind="stable").reset_index(drop=True)
+    return table.sort_values(["distance", "n_match"], ascending=[True, False], kind="stable").reset_index(drop=True)
 
 
 # --- The whole search, and its record -----------------------------------------------------------------
@@ -661,16 +662,45 @@ def search(figure: str = "all", seed: int = 0, max_blocks: int = 4, budget_evalu
         annealed[n] = f
     for n in names:
         record[n]["exhaustive"]["nearest"] = _nearest(found[n], n_candidates)
+        matches = sorted(found[n].matches, key=lambda k: (len(k), k))
+        if n in annealed:
+            matches += sorted(annealed[n].matches, key=lambda k: (len(k), k))
+        record[n]["matches"] = [_blocks(_world_from_key(k)) for k in matches]
+    settings_record = {"figure": figure, "seed": seed, "max_blocks": max_blocks, "anneal_blocks": anneal_blocks,
+                       "budget_evaluations": budget_evaluations, "budget_seconds": budget_seconds,
+                       "n_chains": n_chains, "n_candidates": n_candidates, "tie_rules": list(tie_rules),
+                       "gamma": settings.gamma, "accuracy": settings.accuracy}
+    return conclude(record, settings_record, settings, progress, time.perf_counter() - start)
+
+
+def conclude(searched: dict, settings_record: dict, settings: Settings = Settings(), progress: bool = True,
+             seconds: float = 0.0) -> dict:
+    """Choose the reconstructions from what the search stages found, and make the record.
+
+    ``searched`` maps each world to its search record (``matches``; per stage
+    the ``nearest`` candidates). A world's candidates are its matches, else the
+    nearest: those of both stages by distance when the annealing had the same
+    targets, the annealing's first when it had more. For Fig. 3 every triple
+    of candidates under every tie rule is scored on all twelve numbers
+    (:func:`compare_triples`); the triple with the smallest largest residual
+    wins (more matches break ties), and with it its tie rule.
+    """
+    start = time.perf_counter()
+    names = tuple(searched)
+    n_candidates, tie_rules = settings_record["n_candidates"], settings_record["tie_rules"]
 
     def candidates(n, count):
-        keys = _candidates(found[n], count)
-        if n in annealed and not found[n].matches:
-            if len(record[n]["anneal"]["targets"]) == 2:  # same objective: the nearest of both
-                both = Found(n, best={**found[n].best, **annealed[n].best}, matches=annealed[n].matches)
-                keys = _candidates(both, count)
+        rec = searched[n]
+        if rec["matches"]:
+            return [_world(b) for b in rec["matches"][:count]]
+        near = rec["exhaustive"]["nearest"]
+        if "anneal" in rec:
+            if len(rec["anneal"]["targets"]) == 2:  # same objective: the nearest of both
+                near = sorted(near + rec["anneal"]["nearest"], key=lambda e: (e["distance"], len(e["blocks"])))
             else:  # annealed on more numbers: its candidates first
-                keys = list(dict.fromkeys(_candidates(annealed[n], count) + keys))
-        return [_world_from_key(k) for k in keys]
+                near = rec["anneal"]["nearest"] + near
+        unique = list(dict.fromkeys(_world(e["blocks"]) for e in near))
+        return unique[:2 * count] if "anneal" in rec else unique[:count]
 
     chosen = {n: candidates(n, 1)[0] for n in names}
     tie_rule, triples = "first", None
@@ -684,21 +714,17 @@ def search(figure: str = "all", seed: int = 0, max_blocks: int = 4, budget_evalu
     out = {
         "about": "Blockworlds consistent with the numbers the paper prints for its lost Figs. 2 and 3: "
                  "consistent reconstructions, not necessarily the original figures.",
-        "settings": {"figure": figure, "seed": seed, "max_blocks": max_blocks, "anneal_blocks": anneal_blocks,
-                     "budget_evaluations": budget_evaluations, "budget_seconds": budget_seconds,
-                     "n_chains": n_chains, "n_candidates": n_candidates, "tie_rules": list(tie_rules),
-                     "gamma": settings.gamma, "accuracy": settings.accuracy},
+        "settings": settings_record,
         "tie_rule": tie_rule,
         "worlds": {},
-        "seconds": round(time.perf_counter() - start, 1),
+        "seconds": round(seconds + time.perf_counter() - start, 1),
     }
     for n in names:
         own = {t.key: values[t.key] for t in own_targets(n)}
         out["worlds"][n] = {
             "blocks": _blocks(chosen[n]), "n_states": realize(chosen[n], settings.options, settings.reward).n_states,
             "values": own, "residuals": residuals(own), "matches": all_match(own),
-            "search": record[n],
-            "matching_classes": len(found[n].matches) + (len(annealed[n].matches) if n in annealed else 0),
+            "search": searched[n], "matching_classes": len(searched[n]["matches"]),
         }
     cross = {t.key: values[t.key] for t in CROSS_TARGETS if t.key in values}
     if cross:
@@ -708,7 +734,7 @@ def search(figure: str = "all", seed: int = 0, max_blocks: int = 4, budget_evalu
         rules = triples[(triples.B1 == chosen["B1"]) & (triples.B2 == chosen["B2"]) & (triples.B3 == chosen["B3"])]
         out["tie_rules"] = {r.tie_rule: {"n_match": int(r.n_match), "distance": round(float(r.distance), 2)}
                             for r in rules.itertuples()}
-        out["triples"] = {"compared": len(triples), "best_n_match": int(triples.n_match.iloc[0])}
+        out["triples"] = {"compared": len(triples), "best_n_match": int(triples.n_match.max())}
     return json.loads(json.dumps(out, default=_plain))  # plain JSON values only
 
 

@@ -34,6 +34,16 @@ def test_stored_worlds_reproduce_their_own_numbers_as_claimed(stored, recomputed
         assert claimed == all(round(recomputed[t.key], 3) == t.published for t in own_targets(name))
 
 
+def test_every_stored_match_matches_and_is_counted(stored):
+    for name, entry in stored.record["worlds"].items():
+        matches = entry["search"]["matches"]
+        assert entry["matching_classes"] == len(matches)
+        assert sum(entry["search"]["exhaustive"]["matching_classes"].values()) <= len(matches)
+        for blocks in matches:
+            values = numbers({name: World(tuple(map(tuple, blocks)))}, keys=[t.key for t in own_targets(name)])
+            assert all(round(v, 3) == TARGET[k].published for k, v in values.items())
+
+
 def test_stored_cross_numbers_are_recomputed_and_match_where_claimed(stored, recomputed):
     cross = stored.record.get("cross", {"values": {}, "matches": {}})
     for key, value in cross["values"].items():
