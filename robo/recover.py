@@ -22,12 +22,22 @@ The search (:func:`search`) has two methods, chosen by measurement (see
 ``benchmarks/recover.py``):
 
 - ``exhaustive``: every layout of 0, 1, ..., ``max_blocks`` blocks, one per
-  symmetry class; exact, and so it also counts how unique a match is. The
-  random policy's utility, one sparse solve, screens the candidates before
-  value iteration.
+  symmetry class (85,487 classes up to four blocks, 954,226 with five);
+  exact, and so it also counts how unique a match is. The random policy's
+  utility, one sparse solve, screens the candidates before value iteration.
 - ``anneal``: simulated annealing with restarts over layouts of any size, a
   population of chains moved together (one proposal each per step: add,
   remove or move a block), evaluated in one batch.
+
+Measured on the shared 2-core machine: the exhaustive search to four blocks
+(about 6 minutes) finds exactly one matching class each for Fig. 2 (four
+blocks), B2 (one) and B3 (two), while annealing on Fig. 2's numbers came
+within 1.7 printed units but hit no match in 30,000 evaluations: a match at
+the printed precision is a needle that local moves approach but rarely land
+on. So the worlds are searched exhaustively first, and only a world left
+without a match (B1) is annealed beyond, on its own numbers and on the
+tie-free Table (2) numbers, which guide the chains far better than two
+numbers alone.
 
 The worlds found are *consistent reconstructions*, not necessarily the
 original figures. :func:`load` returns the stored ones (``robo/data/recovered.json``)
