@@ -13,6 +13,7 @@ parts:
   - caption: Reading the paper
     chapters:
       - file: book/interpretations
+      - file: book/recovered-figures
       - file: book/scorecard
   - caption: Beyond the paper
     chapters:

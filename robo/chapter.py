@@ -109,8 +109,18 @@ class Chapter:
         display(df)
         display(Markdown(f"Download: {{download}}`CSV <tables/{self.stem}/{name}.csv>`"))
 
+    def _note_stand_ins(self) -> None:
+        """For the scorecard: what a number resting on a lost, unreconstructed world came to here."""
+        from .scorecard import PUBLISHED
+        for p in PUBLISHED:
+            value = self.results.get(p.key)
+            missing = [w for w in p.needs if not self.results.get(f"{w}_reconstructed", False)]
+            if p.stem == self.stem and missing and isinstance(value, (int, float)):
+                self.note(p.key, f"with the world used in place of {', '.join(missing)}: {value:.3f}")
+
     def save(self) -> Path:
         """Write ``book/results/<stem>.json``: every glued result and the parameters."""
+        self._note_stand_ins()
         path = paths.results(self.stem)
         write_atomic(path, json.dumps({**self.results, "parameters": _plain(self.params)}, indent=1, sort_keys=True))
         return path

@@ -131,18 +131,26 @@ SETTINGS = (
     Parameter("precedence", "reward", _choice(PRECEDENCE), "which reward case wins"),
     Parameter("ties", "exact", _choice(TIES), "how optimal actions are compared"),
 )
-# Stand-ins for the worlds of the lost figures (see robo.examples).
-STAND_INS = (
-    Parameter("fig2", "1,2 3,5 5,1 6,6", _cells, "the sample world of Fig. 2 (a stand-in)"),
-    Parameter("b1", "3,3", _cells, "world B1 of Fig. 3 (a stand-in)"),
-    Parameter("b2", "2,5 5,2", _cells, "world B2 of Fig. 3 (a stand-in)"),
-    Parameter("b3", "1,1 1,6 4,3 6,1 6,6", _cells, "world B3 of Fig. 3 (a stand-in)"),
+def _recovered_cells() -> dict:
+    from .recover import load
+    worlds = load().worlds
+    return {name: " ".join(f"{r},{c}" for r, c in worlds[name].blocks) for name in ("fig2", "B1", "B2", "B3")}
+
+
+# The worlds of the lost figures: by default the reconstructions stored in robo/data/recovered.json
+# (see robo.recover; B1 is the best candidate found, which does not match its printed numbers).
+_CELLS = _recovered_cells()
+EXAMPLE_WORLDS = (
+    Parameter("fig2", _CELLS["fig2"], _cells, "the sample world of Fig. 2 (reconstructed)"),
+    Parameter("b1", _CELLS["B1"], _cells, "world B1 of Fig. 3 (best candidate; not reconstructed)"),
+    Parameter("b2", _CELLS["B2"], _cells, "world B2 of Fig. 3 (reconstructed)"),
+    Parameter("b3", _CELLS["B3"], _cells, "world B3 of Fig. 3 (reconstructed)"),
 )
 
 
-def stand_in_worlds() -> dict:
-    """The stand-ins for B1, B2 and B3 of Fig. 3, by name (the defaults of the chapters' parameters)."""
-    return {p.name.upper(): World.parse(p.default.split()) for p in STAND_INS if p.name != "fig2"}
+def example_worlds() -> dict:
+    """B1, B2 and B3 of Fig. 3 as the chapters use them by default, by name."""
+    return {p.name.upper(): World.parse(p.default.split()) for p in EXAMPLE_WORLDS if p.name != "fig2"}
 
 
 @dataclass(frozen=True)
@@ -163,7 +171,7 @@ class ChapterSpec:
 
 
 def _pick(*names):
-    return tuple(p for p in STAND_INS if p.name in names)
+    return tuple(p for p in EXAMPLE_WORLDS if p.name in names)
 
 
 CHAPTERS = (
@@ -187,6 +195,10 @@ CHAPTERS = (
     )),
     ChapterSpec("one-block", "One-block environments (Sect. 9.2)", SETTINGS),
     ChapterSpec("two-block", "Two-block environments (Sect. 9.3)", SETTINGS),
+    ChapterSpec("recovered-figures", "Recovering the lost figures", (
+        Parameter("tie_samples", 2000, _integer(1), "random tie-breakings of the empty world's optimal policy"),
+        Parameter("seed", 0, _integer(0), "seed of the tie-breakings"),
+    )),
     ChapterSpec("learning", "Learning from experience (beyond the paper)", SETTINGS + _pick("b1", "b2", "b3") + (
         Parameter("steps", 200_000, _integer(1), "environment steps per learner"),
         Parameter("seeds", 5, _integer(2), "learners (seeds) per world for the curves and Example 2"),

@@ -78,8 +78,8 @@ from .rewards import RewardFunction
 from .sampling import EPISODE_STEPS, Sampler, check_dynamics, sampler
 
 CHUNK = 2048  # steps of uniforms each learner draws at a time (part of what a seed means)
-# B1, B2, B3 of Fig. 3, as the book's other chapters have them (robo.chapters.STAND_INS).
-STAND_INS = chapters.stand_in_worlds()
+# B1, B2, B3 of Fig. 3, as the book's other chapters have them (robo.chapters.EXAMPLE_WORLDS).
+STAND_INS = chapters.example_worlds()
 
 
 def _number(name, value, lo, hi, lo_open=False, hi_open=False, integer=False):

@@ -953,3 +953,28 @@ def uniqueness_table(recovered: Recovered | None = None) -> pd.DataFrame:
             rows.append({"world": name, "blocks": f"{an['blocks'][0]}-{an['blocks'][1]}", "method": "anneal",
                          "evaluations": an["evaluations"], "matching_classes": an["matching_classes_found"]})
     return pd.DataFrame(rows)
+
+
+def reconstructed(name: str, world: World, recovered: Recovered | None = None) -> bool:
+    """Whether ``world`` is the stored reconstruction of the lost world ``name`` and matches its numbers."""
+    recovered = load() if recovered is None else recovered
+    entry = recovered.record["worlds"].get(name)
+    return bool(entry and entry["matches"] and recovered[name] == world)
+
+
+def describe(name: str, world: World, recovered: Recovered | None = None) -> str:
+    """One sentence on what ``world`` is, as the lost world ``name`` (for the chapters' prose)."""
+    recovered = load() if recovered is None else recovered
+    label = "the world of Fig. 2" if name == "fig2" else f"{name} of Fig. 3"
+    entry = recovered.record["worlds"].get(name)
+    if reconstructed(name, world, recovered):
+        ex = entry["search"]["exhaustive"]
+        count = sum(ex["matching_classes"].values())
+        among = f"among all worlds of up to {ex['blocks'][1]} blocks"
+        unique = f"the only one up to symmetry {among}" if count == 1 else f"one of {count} up to symmetry {among}"
+        return (f"{label} is a reconstruction: a world consistent with the numbers the paper prints for it, {unique}; "
+                "not necessarily the original")
+    if entry and recovered[name] == world:
+        return (f"{label} was not recovered: no world matching its printed numbers was found, and this is the "
+                "closest candidate found; its numbers are not the paper's")
+    return f"{label} is a world of your choosing, not a reconstruction"

@@ -28,37 +28,36 @@ class Published:
     stem: str
     key: str
     decimals: int = 3
-    figure: str | None = None  # the lost figure whose world it needs
+    needs: tuple[str, ...] = ()  # the lost worlds it rests on: "fig2" (Fig. 2), "B1".."B3" (Fig. 3)
 
 
-def _table(section, stem, figure, rows):
-    return [Published(section, q, v, stem, k, 3, figure) for q, v, k in rows]
+def _table(section, stem, rows):
+    return [Published(section, q, v, stem, k, 3, needs) for q, v, k, needs in rows]
 
 
 PUBLISHED = (
-    *_table("Ex. 1", "utility", "fig2", [
-        ("V(π_rand) in the Fig. 2 world", -4.712, "fig2_random"),
-        ("V(π*) in the Fig. 2 world", 18.511, "fig2_optimal")]),
-    *_table("Ex. 2, Table (1)", "extension", "fig3", [
-        ("π1* in B1", 18.448, "table1_B1_pi1"), ("V(π1*) in B1", 18.448, "table1_B1_own"),
-        ("V(π1_rand) in B1", -6.060, "table1_B1_rand"),
-        ("π1* in B2", 15.190, "table1_B2_pi1"), ("V(π2*) in B2", 18.877, "table1_B2_own"),
-        ("V(π2_rand) in B2", -4.873, "table1_B2_rand"),
-        ("π1* in B3", 3.081, "table1_B3_pi1"), ("V(π3*) in B3", 18.951, "table1_B3_own"),
-        ("V(π3_rand) in B3", -3.678, "table1_B3_rand")]),
-    *_table("Ex. 3", "extension", "fig3", [
-        ("π2* in B2", 18.877, "example3_B2_pi2"), ("π0* in B2", 9.360, "example3_B2_pi0"),
-        ("V(π2_rand) in B2", -4.873, "example3_B2_rand"), ("π2* in B0", 19.264, "example3_B0_pi2")]),
-    *_table("Ex. 3", "extension", None, [
-        ("π0* in B0 (empty world)", 19.264, "example3_B0_pi0"), ("V(π0_rand) in B0 (empty world)", -4.473,
-                                                                  "example3_B0_rand")]),
-    *_table("Ex. 4, Table (2)", "optimal-actions", "fig3", [
-        ("π1^rand* in B1", 18.448, "table2_B1_pi1"), ("V(π1*) in B1", 18.448, "table2_B1_own"),
-        ("V(π1_rand) in B1", -6.060, "table2_B1_rand"),
-        ("π1^rand* in B2", 15.166, "table2_B2_pi1"), ("V(π2*) in B2", 18.877, "table2_B2_own"),
-        ("V(π2_rand) in B2", -4.873, "table2_B2_rand"),
-        ("π1^rand* in B3", 3.202, "table2_B3_pi1"), ("V(π3*) in B3", 18.951, "table2_B3_own"),
-        ("V(π3_rand) in B3", -3.678, "table2_B3_rand")]),
+    *_table("Ex. 1", "utility", [
+        ("V(π_rand) in the Fig. 2 world", -4.712, "fig2_random", ("fig2",)),
+        ("V(π*) in the Fig. 2 world", 18.511, "fig2_optimal", ("fig2",))]),
+    *_table("Ex. 2, Table (1)", "extension", [
+        ("π1* in B1", 18.448, "table1_B1_pi1", ("B1",)), ("V(π1*) in B1", 18.448, "table1_B1_own", ("B1",)),
+        ("V(π1_rand) in B1", -6.060, "table1_B1_rand", ("B1",)),
+        ("π1* in B2", 15.190, "table1_B2_pi1", ("B1", "B2")), ("V(π2*) in B2", 18.877, "table1_B2_own", ("B2",)),
+        ("V(π2_rand) in B2", -4.873, "table1_B2_rand", ("B2",)),
+        ("π1* in B3", 3.081, "table1_B3_pi1", ("B1", "B3")), ("V(π3*) in B3", 18.951, "table1_B3_own", ("B3",)),
+        ("V(π3_rand) in B3", -3.678, "table1_B3_rand", ("B3",))]),
+    *_table("Ex. 3", "extension", [
+        ("π2* in B2", 18.877, "example3_B2_pi2", ("B2",)), ("π0* in B2", 9.360, "example3_B2_pi0", ("B2",)),
+        ("V(π2_rand) in B2", -4.873, "example3_B2_rand", ("B2",)), ("π2* in B0", 19.264, "example3_B0_pi2", ("B2",)),
+        ("π0* in B0 (empty world)", 19.264, "example3_B0_pi0", ()),
+        ("V(π0_rand) in B0 (empty world)", -4.473, "example3_B0_rand", ())]),
+    *_table("Ex. 4, Table (2)", "optimal-actions", [
+        ("π1^rand* in B1", 18.448, "table2_B1_pi1", ("B1",)), ("V(π1*) in B1", 18.448, "table2_B1_own", ("B1",)),
+        ("V(π1_rand) in B1", -6.060, "table2_B1_rand", ("B1",)),
+        ("π1^rand* in B2", 15.166, "table2_B2_pi1", ("B1", "B2")), ("V(π2*) in B2", 18.877, "table2_B2_own", ("B2",)),
+        ("V(π2_rand) in B2", -4.873, "table2_B2_rand", ("B2",)),
+        ("π1^rand* in B3", 3.202, "table2_B3_pi1", ("B1", "B3")), ("V(π3*) in B3", 18.951, "table2_B3_own", ("B3",)),
+        ("V(π3_rand) in B3", -3.678, "table2_B3_rand", ("B3",))]),
     Published("9.1", "blocks at which the mean utility peaks", 3, "how-many-blocks", "peak_blocks", 0),
     Published("9.2", "number of one-block worlds", 64, "one-block", "n_worlds", 0),
     Published("9.2", "lowest utility", 13.584, "one-block", "utility_min"),
@@ -77,10 +76,7 @@ PUBLISHED = (
     Published("9.3", "states of the worst world", 60, "two-block", "worst_states", 0),
 )
 
-NOTES = {
-    "fig2": "needs the world of Fig. 2, which the text does not describe",
-    "fig3": "needs the worlds of Fig. 3, which the text does not describe",
-}
+FIGURE_OF = {"fig2": "Fig. 2", "B1": "Fig. 3", "B2": "Fig. 3", "B3": "Fig. 3"}
 
 
 def load_results() -> dict:
@@ -104,20 +100,24 @@ def status(published: float, reproduced, decimals: int, close: float) -> str:
 def scorecard(results: dict | None = None, close: float = 0.01) -> pd.DataFrame:
     """One row per published number: section, quantity, published, reproduced, abs_diff, status, note.
 
-    A chapter explains a difference in its results file, under ``notes`` by key.
+    A chapter explains a difference in its results file, under ``notes`` by key,
+    and says which lost worlds it used reconstructions of (``<world>_reconstructed``).
+    A number resting on a lost world that was not reconstructed is
+    ``not-reproducible``, whatever value the chapter computed for it.
     """
     results = load_results() if results is None else results
     rows = []
     for p in PUBLISHED:
         chapter = results.get(p.stem, {})
         value = chapter.get(p.key)
-        reconstructed = p.figure is not None and chapter.get(f"{p.figure}_reconstructed", False)
+        missing = [w for w in p.needs if not chapter.get(f"{w}_reconstructed", False)]
         note = chapter.get("notes", {}).get(p.key, "")
-        if p.figure is not None and not reconstructed:
-            value, note = None, NOTES[p.figure] + (f"; {note}" if note else "")
-        elif reconstructed:
-            note = "with a reconstructed world consistent with the paper" + (f"; {note}" if note else "")
-        if value is None and p.figure is None:
+        if missing:
+            lost = ", ".join(f"{w} ({FIGURE_OF[w]})" for w in missing)
+            value, note = None, f"needs the lost world {lost}, not reconstructed" + (f"; {note}" if note else "")
+        elif p.needs:
+            note = "with a reconstruction of the lost world consistent with the paper" + (f"; {note}" if note else "")
+        if value is None and not p.needs:
             note = note or f"missing: run the {p.stem} chapter"
         s = status(p.value, value, p.decimals, close)
         rows.append({"section": p.section, "quantity": p.quantity, "published": p.value,

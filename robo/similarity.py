@@ -16,7 +16,7 @@ escape. :func:`compare_extensions` reports, per training world, the share of
 family worlds where the rule does worse and the worst such change.
 
 Fig. 3, which shows the worlds of Example 2, is lost; :data:`STAND_INS` are
-the book's documented stand-ins, passed as parameters.
+the book's reconstructions (robo.recover), passed as parameters.
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ import pandas as pd
 from scipy import stats
 
 from . import batch, symmetry
-from .chapters import stand_in_worlds
+from .chapters import example_worlds
 from .blockworld import SIZE, SimulatorOptions, World
 from .extension import SIMILAR, UNIFORM, Extension, as_extension, extend, extend_family
 from .families import Family
@@ -37,8 +37,8 @@ from .predictors import family_coverage
 from .realization import observe, realize
 from .rewards import RewardFunction
 
-# Stand-ins for B1, B2, B3 of the lost Fig. 3 (the book's defaults, robo.chapters.STAND_INS).
-STAND_INS = stand_in_worlds()
+# B1, B2, B3 of the lost Fig. 3 as the book's chapters use them (robo.chapters.EXAMPLE_WORLDS).
+STAND_INS = example_worlds()
 
 
 def example_2(worlds: Mapping[str, World] = STAND_INS, alternative: Extension = SIMILAR,
