@@ -3,7 +3,8 @@
 The library follows the paper: :mod:`robo.mdp` (Sects. 2, 4), :mod:`robo.blockworld`
 and :mod:`robo.rewards` (Sect. 3), :mod:`robo.realization` and :mod:`robo.policies`
 (Sects. 5, 6), :mod:`robo.generalization` (Sects. 7, 8), :mod:`robo.families` and
-:mod:`robo.symmetry` (Sect. 9).
+:mod:`robo.symmetry` (Sect. 9); :mod:`robo.batch` is the fast path and
+:mod:`robo.distributed` runs it in resumable chunks on Dask.
 """
 __version__ = "0.1.0"
 

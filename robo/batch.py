@@ -192,14 +192,34 @@ def _row_ids(policies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return flat[first], ids.reshape(K, n).astype(np.int32)
 
 
-def _mode(ids: np.ndarray) -> np.ndarray:
-    """The most common value of each column (the smallest among equals), shape ``(n,)``."""
+def _mode(ids: np.ndarray, n_values: int | None = None) -> np.ndarray:
+    """The most common value of each column (the smallest among equals), shape ``(n,)``.
+
+    ``ids`` holds values in ``0..n_values - 1``; with few values they are counted
+    one at a time, which is much faster than sorting the columns.
+    """
+    n_values = int(ids.max(initial=-1)) + 1 if n_values is None else n_values
+    if n_values <= 64:
+        counts = np.stack([(ids == t).sum(0) for t in range(n_values)]) if ids.size else np.zeros((1, ids.shape[1]))
+        return counts.argmax(0).astype(ids.dtype)  # argmax: the first, so the smallest, of equal counts
     srt = np.sort(ids, axis=0)
     pos = np.arange(ids.shape[0])[:, None]
     change = np.ones(srt.shape, bool)
     change[1:] = srt[1:] != srt[:-1]
     run = pos - np.maximum.accumulate(np.where(change, pos, 0), axis=0)
     return srt[run.argmax(0), np.arange(ids.shape[1])]
+
+
+def _mix(coef: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``out[u] = sum_a coef[u, a] * x[a]`` for ``coef (T, A)``, ``x (A, ...)``: shape ``(T, ...)``.
+
+    Summed action by action in a fixed order, not by BLAS, so each entry's bits
+    do not depend on how many rows ``coef`` has (that is, on the chunk).
+    """
+    out = coef[:, 0].reshape((-1,) + (1,) * (x.ndim - 1)) * x[0]
+    for a in range(1, coef.shape[1]):
+        out += coef[:, a].reshape((-1,) + (1,) * (x.ndim - 1)) * x[a]
+    return out
 
 
 def _world_blocks(realizations: Realizations, worlds, ref: np.ndarray, types: np.ndarray, gamma: float):
@@ -221,9 +241,9 @@ def _world_blocks(realizations: Realizations, worlds, ref: np.ndarray, types: np
         v0 = M @ r0
         # sum_a ref_a (P_a M) = P_0 M = (M - I) / gamma, and P_0 v_0 = (v_0 - r_0) / gamma
         PM = model.apply(M).reshape(types.shape[1], -1)
-        pm.append((types @ PM - ((M - np.eye(n)) / gamma).ravel()).ravel())
-        dr.append(types @ model.r - r0)
-        dv0.append(types @ model.apply(v0) - (v0 - r0) / gamma)
+        pm.append((_mix(types, PM) - ((M - np.eye(n)) / gamma).ravel()).ravel())
+        dr.append(_mix(types, model.r) - r0)
+        dv0.append(_mix(types, model.apply(v0)) - (v0 - r0) / gamma)
         c.append(M.mean(0))
         cr0.append(c[-1] @ r0)
         base.append(base[-1] + pm[-1].size)
@@ -279,23 +299,42 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     worlds = np.arange(len(realizations)) if worlds is None else np.asarray(worlds, np.int64)
     rows, ids = _row_ids(policies)
     chunks = [worlds[i:i + chunk_worlds] for i in range(0, worlds.size, chunk_worlds)]
+    # threadpool_limits sets a process-wide count, so it is held around the whole pool
     with threadpool_limits(1), ThreadPoolExecutor(workers or os.cpu_count() or 1) as pool:
         parts = list(pool.map(lambda ch: _cross_chunk(rows, ids, realizations, ch, gamma), chunks))
     return np.concatenate(parts, 1) if parts else np.empty((policies.shape[0], 0))
 
 
 def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
+    """``U[:, j]`` for the worlds ``chunk``: the work of one chunk, shape ``(K, len(chunk))``.
+
+    Every pair's arithmetic depends on that pair (and the whole policy set, which
+    picks the reference rows) alone, never on the chunk or the thread, so any
+    chunking gives the same bits. BLAS and LAPACK run on one thread here for that
+    reason: their threaded kernels may sum in another order.
+    """
+    with threadpool_limits(1):
+        return _cross_chunk_serial(rows, ids, realizations, np.asarray(chunk, np.int64), gamma)
+
+
+def _cross_chunk_serial(rows, ids, realizations: Realizations, chunk, gamma):
     K = ids.shape[0]
     sizes = realizations.n_states[chunk]
     offsets = np.concatenate([[0], np.cumsum(sizes)])
-    codes = np.concatenate([realizations.local_states(w) for w in chunk])
+    codes = np.concatenate([realizations.local_states(w) for w in chunk]) if chunk.size else np.zeros(0, np.int64)
     world = np.repeat(np.arange(chunk.size), sizes)  # chunk-local world of each state
     local = np.arange(codes.size) - offsets[world]
     held = ids[:, codes]  # (K, n_chunk): the row each policy holds in each state
-    ref_id = _mode(held)
+    ref_id = _mode(held, rows.shape[0])
     pol_i, g = np.nonzero(held != ref_id[None, :])  # sorted by policy, then state: D in increasing order
-    type_ids, kind = np.unique(held[pol_i, g], return_inverse=True)  # the row types that deviate
+    deviating = held[pol_i, g]
+    present = np.zeros(rows.shape[0], bool)
+    present[deviating] = True
+    type_ids = np.flatnonzero(present)  # the row types that deviate, and each deviation's type
+    kind = np.cumsum(present)[deviating] - 1
     pm, dr, dv0, c, cr0, base = _world_blocks(realizations, chunk, rows[ref_id], rows[type_ids], gamma)
+    zero = pm.size  # padded rows of (Delta M)_DD read from a block of zeros after pm
+    pm = np.concatenate([pm, np.zeros(int(sizes.max(initial=0)))])
 
     out = np.repeat(cr0[None, :], K, 0)  # pairs with k = 0
     pair = pol_i * chunk.size + world[g]
@@ -303,15 +342,13 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
     start = np.concatenate([[0], np.cumsum(k)[:-1]])
     order = np.argsort(k, kind="stable")
     edges = np.searchsorted(k[order], BUCKETS, side="right")
-    for lo, hi in zip(edges[:-1], edges[1:]):
+    for kmax, lo, hi in zip(BUCKETS[1:], edges[:-1], edges[1:]):
+        # every pair is padded to its bucket's bound, whatever else the chunk holds
         pairs = order[lo:hi]
-        if pairs.size == 0 or k[pairs[0]] == 0:
-            continue
-        kmax = int(k[pairs[-1]])
         step = max(1, BATCH_BYTES // (8 * kmax * kmax))
+        t = np.arange(kmax)
         for b in range(0, pairs.size, step):
             p = pairs[b:b + step]
-            t = np.arange(kmax)
             valid = t[None, :] < k[p, None]
             e = np.where(valid, start[p, None] + t[None, :], start[p, None])  # (P, kmax), padded
             D, u = g[e], kind[e]
@@ -320,8 +357,8 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
             loc = local[D]
             drD = np.where(valid, dr[u, D], 0.0)
             dv0D = np.where(valid, dv0[u, D], 0.0)
-            row = np.where(valid, base[w][:, None] + (u * n + loc) * n, -1)  # padded rows read as zero
-            dm = np.where(row[:, :, None] >= 0, pm[row[:, :, None] + loc[:, None, :]], 0.0)  # (Delta M)_DD
+            row = np.where(valid, base[w][:, None] + (u * n + loc) * n, zero)
+            dm = np.take(pm, row[:, :, None] + loc[:, None, :])  # (Delta M)_DD, padded rows zero
             y = dv0D + np.einsum("ptu,pu->pt", dm, drD)
             dm *= -gamma
             dm[:, t, t] += 1.0  # B = I - gamma (Delta M)_DD
@@ -333,35 +370,98 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
 
 # --- The experiment of Sects. 8 and 9 ----------------------------------------------------------
 
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """Which policies the experiment trains and in which worlds it evaluates them.
+
+    Rotated worlds have identical realizations, so each rotation class is
+    observed and evaluated in once, through its first member, and weighted by
+    its size. When the family is closed under the symmetry of the square,
+    mirror images also generalize equally well, so one policy is trained per
+    class of the whole group. Shapes: ``C`` rotation classes, ``K`` trained
+    policies, ``W`` worlds.
+    """
+
+    evaluated: np.ndarray  # (C,) the world representing each rotation class, in increasing order
+    weight: np.ndarray  # (C,) the size of each rotation class
+    trained: np.ndarray  # (K,) the rotation classes whose random optimal policy is trained
+    policy_of: np.ndarray  # (W,) the trained policy whose value each world takes
+    class_of: np.ndarray  # (W,) the rotation class of each world
+
+    def spread(self, u_trained: np.ndarray) -> np.ndarray:
+        """Per-world values ``(W,)`` from per-policy values ``(K,)``."""
+        return np.asarray(u_trained)[self.policy_of]
+
+
+def plan(worlds, closed_under_symmetry: bool = False) -> Plan:
+    """The :class:`Plan` of the experiment on ``worlds``."""
+    worlds = list(worlds)
+    rotation = symmetry.classes(worlds, range(4))
+    _, rep, weight = np.unique(rotation, return_index=True, return_counts=True)
+    if closed_under_symmetry:  # one policy per class of the whole group, taken from the rotation reps
+        _, trained = np.unique(symmetry.classes([worlds[i] for i in rep]), return_index=True)
+        group = symmetry.classes(worlds)
+    else:
+        trained, group = np.arange(rep.size), rotation
+    return Plan(rep, weight, trained, _class_index(group, rep[trained]), _class_index(rotation, rep))
+
+
+def family_means(blocks, weight) -> np.ndarray:
+    """``sum_j weight[j] U[:, j] / sum(weight)`` from the column blocks of ``U`` ``(K, C)``, in order.
+
+    Compensated (Neumaier) summation, one column at a time in world order, so
+    the result does not depend on how ``U`` was cut into blocks. Shape ``(K,)``.
+    """
+    weight = np.asarray(weight, float)
+    total = comp = None
+    j = 0
+    for block in blocks:
+        block = np.asarray(block, float)
+        for col in block.T:
+            x = col * weight[j]
+            if total is None:
+                total, comp = x.copy(), np.zeros_like(x)
+            else:
+                t = total + x
+                comp += np.where(np.abs(total) >= np.abs(x), (total - t) + x, (x - t) + total)
+                total = t
+            j += 1
+    if j != weight.size:
+        raise ValueError(f"family_means got {j} columns for {weight.size} weights")
+    return (total + comp) / weight.sum()
+
+
+def train(realizations: Realizations, gamma: float = GAMMA, ties: str = "exact") -> np.ndarray:
+    """The extended random optimal policy of each realization, shape ``(W, |S|, A)``."""
+    return extend(random_optimal_policies(union(realizations), gamma, ties=ties), realizations)
+
+
 def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOptions(),
                              reward: RewardFunction = RewardFunction(), gamma: float = GAMMA,
                              ties: str = "exact", closed_under_symmetry: bool = False,
                              workers: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:math:`V_{\\mathbf{E}}(\\pi_i^{rand*})` for every world of a family, and its |S_E|.
 
-    Rotated worlds have identical realizations, so each rotation class is
-    observed, solved and evaluated in once and weighted by its size. When the
-    family is closed under the symmetry of the square, mirror images also
-    generalize equally well, so one policy per symmetry class is evaluated.
-    Returns ``(utility, n_states)``, each of shape ``(len(worlds),)``.
+    Trains and evaluates as :func:`plan` says; :mod:`robo.distributed` runs
+    the same work in resumable chunks. Returns ``(utility, n_states)``, each
+    of shape ``(len(worlds),)``.
     """
     worlds = list(worlds)
-    rotation = symmetry.classes(worlds, range(4))
-    _, rep, weight = np.unique(rotation, return_index=True, return_counts=True)
-    realizations = observe([worlds[i] for i in rep], options, reward)
-    if closed_under_symmetry:  # one policy per class of the whole group, taken from the rotation reps
-        _, trained = np.unique(symmetry.classes([worlds[i] for i in rep]), return_index=True)
-    else:
-        trained = np.arange(rep.size)
-    sub = realizations.subset(trained)
-    policies = extend(random_optimal_policies(union(sub), gamma, ties=ties), sub)
+    p = plan(worlds, closed_under_symmetry)
+    realizations = observe([worlds[i] for i in p.evaluated], options, reward)
+    policies = train(realizations.subset(p.trained), gamma, ties)
     U = cross_utilities(policies, realizations, gamma, workers=workers)  # (trained, rotation classes)
-    u_trained = U @ weight / weight.sum()
-    # every world takes the value of its trained representative
-    group = symmetry.classes(worlds) if closed_under_symmetry else rotation
-    value = np.empty(group.max() + 1)
-    value[group[rep[trained]]] = u_trained
-    return value[group], realizations.n_states[_class_index(rotation, rep)]
+    return p.spread(family_means([U], p.weight)), realizations.n_states[p.class_of]
+
+
+def family_utilities(policies, worlds, options: SimulatorOptions = SimulatorOptions(),
+                     reward: RewardFunction = RewardFunction(), gamma: float = GAMMA,
+                     workers: int | None = None) -> np.ndarray:
+    """:math:`V_{\\mathbf{E}}(\\pi)` over the family ``worlds`` of each policy ``(K, |S|, A)``: shape ``(K,)``."""
+    worlds = list(worlds)
+    p = plan(worlds)
+    U = cross_utilities(policies, observe([worlds[i] for i in p.evaluated], options, reward), gamma, workers=workers)
+    return family_means([U], p.weight)
 
 
 def _class_index(labels: np.ndarray, rep: np.ndarray) -> np.ndarray:

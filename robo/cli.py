@@ -61,6 +61,28 @@ def _family(text: str):
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+        if value < 1:
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    return value
+
+
+def _scheduler(text: str) -> str:
+    from .distributed import check_scheduler
+    try:
+        return check_scheduler(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+# Families larger than this run in resumable chunks on Dask by default.
+DASK_WORLDS = 10_000
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="robo", description="Generalization over environments in the Robo blockworld.")
     parser.add_argument("--version", action="version", version=f"robo {__version__}")
@@ -78,6 +100,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("rank", help="rank every world of a family by how well it generalizes over it")
     p.add_argument("--family", type=_family, required=True, help=FAMILY_HELP)
     _common(p)
+    run = p.add_argument_group(
+        "resumable chunks on Dask", f"Families of more than {DASK_WORLDS:,} worlds (three-block) run in chunks kept "
+        "on disk, so that an interrupted run resumes; any option here does so for every family. The numbers are "
+        "the same either way.")
+    run.add_argument("--scheduler", type=_scheduler, metavar="ADDRESS",
+                     help="local (default: a cluster of worker processes here), synchronous (this process) "
+                          "or the address tcp://HOST:PORT of a running Dask scheduler")
+    run.add_argument("--workers", type=_positive, metavar="N", help="worker processes of the local cluster "
+                     "(default: one per core)")
+    run.add_argument("--chunk-worlds", type=_positive, metavar="N", help="evaluation worlds per chunk (default 32)")
+    run.add_argument("--run-dir", metavar="PATH", help="where the run is kept (default: a directory named for its "
+                     "settings under $ROBO_CACHE or ~/.cache/robo/runs)")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return parser
 
 
@@ -110,9 +145,25 @@ def cmd_generalize(args) -> dict:
     return out, f"V_E(pi^rand*) over {args.family.name} ({len(args.family)} worlds) = {u:.3f}"
 
 
+def _engine(args):
+    """The Dask engine for ``rank``, or None to run in this process."""
+    chosen = (args.scheduler, args.workers, args.chunk_worlds, args.run_dir)
+    if len(args.family) <= DASK_WORLDS and all(x is None for x in chosen):
+        return None
+    from .distributed import CHUNK_WORLDS, Engine
+    return Engine(args.scheduler, args.workers, args.chunk_worlds or CHUNK_WORLDS, args.run_dir,
+                  progress=not args.no_progress)
+
+
 def cmd_rank(args) -> dict:
     from .experiments import rank
-    table = rank(args.family, **_settings(args))
+    engine = _engine(args)
+    table = rank(args.family, **_settings(args), engine=engine)
+    if engine is not None and engine.progress:
+        c = table.attrs["cost"]
+        done = f"{c.computed} computed on {c.scheduler}" if c.computed else "nothing to compute"
+        print(f"robo: a run of {c.chunks} chunks: {c.reused} found on disk, {done}, in {c.wall_seconds:.1f} s; "
+              f"kept in {c.run_dir}", file=sys.stderr)
     worlds = [{"blocks": [list(c) for c in row.blocks], "n_states": int(row.n_states), "utility": float(row.utility)}
               for row in table.itertuples()]
     out = {"family": args.family.name, "n_worlds": len(worlds), "worlds": worlds}

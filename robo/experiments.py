@@ -5,6 +5,8 @@ explicitly, and returns values or a tidy DataFrame.
 """
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 import pandas as pd
 
@@ -39,13 +41,49 @@ def generalize(world: World, family: Family, options: SimulatorOptions = DEFAULT
 
 
 def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
-         ties: str = "exact", gamma: float = GAMMA) -> pd.DataFrame:
+         ties: str = "exact", gamma: float = GAMMA, engine=None) -> pd.DataFrame:
     """Every world of ``family``, the one that generalizes best first (Sect. 8).
 
     Columns: ``world`` (index in the family), ``blocks``, ``n_states``, ``utility``.
+    With ``engine`` (a :class:`robo.distributed.Engine`) the work runs in
+    resumable chunks on Dask, with the same numbers, and ``table.attrs["cost"]``
+    holds the run's :class:`robo.distributed.Cost`; without, in this process.
     """
-    u, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
-                                                 family.closed_under_symmetry)
-    table = pd.DataFrame({"world": np.arange(len(family)), "blocks": [w.blocks for w in family.worlds],
-                          "n_states": n_states, "utility": u})
+    if engine is None:
+        u, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
+                                                     family.closed_under_symmetry)
+    else:
+        from . import distributed
+        res = distributed.generalization_utilities(family.worlds, options, reward, gamma, ties,
+                                                   family.closed_under_symmetry, engine)
+        table = _table(family.worlds, res.n_states, res.utility)
+        table.attrs["cost"] = res.cost
+        return table
+    return _table(family.worlds, n_states, u)
+
+
+def transfer(sources: Sequence[World], family: Family, options: SimulatorOptions = DEFAULT_OPTIONS,
+             reward: RewardFunction = DEFAULT_REWARD, ties: str = "exact", gamma: float = GAMMA,
+             engine=None) -> pd.DataFrame:
+    """The random optimal policy of each source world, evaluated over ``family``, best first.
+
+    For instance the best one- and two-block worlds over the three-block
+    family. Columns: ``world`` (index in ``sources``), ``blocks``,
+    ``n_states`` (|S_E| of the source world itself), ``utility``
+    (:math:`V_{\\mathbf{E}}(\\pi^{rand*})` over ``family``). ``engine`` as in :func:`rank`.
+    """
+    sources = list(sources)
+    own = observe(sources, options, reward)
+    policies = batch.train(own, gamma, ties)
+    if engine is None:
+        u = batch.family_utilities(policies, family.worlds, options, reward, gamma)
+    else:
+        from . import distributed
+        u = distributed.family_utilities(policies, family.worlds, options, reward, gamma, engine).utility
+    return _table(sources, own.n_states, u)
+
+
+def _table(worlds, n_states, utility) -> pd.DataFrame:
+    table = pd.DataFrame({"world": np.arange(len(worlds)), "blocks": [w.blocks for w in worlds],
+                          "n_states": np.asarray(n_states), "utility": np.asarray(utility)})
     return table.sort_values("utility", ascending=False, kind="stable").reset_index(drop=True)

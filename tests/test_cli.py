@@ -61,6 +61,15 @@ def test_rank_random_family_is_reproducible():
     assert all(len(w["blocks"]) == 2 for w in a["worlds"])
 
 
+def test_rank_in_resumable_chunks_prints_the_same_json(tmp_path):
+    chunked = run("rank", "--family", "random:3:12:1", "--json", "--scheduler", "synchronous", "--chunk-worlds", "5",
+                  "--run-dir", str(tmp_path))
+    assert chunked.returncode == 0, chunked.stderr
+    assert json.loads(chunked.stdout) == json.loads(run("rank", "--family", "random:3:12:1", "--json").stdout)
+    assert "a run of 3 chunks: 0 found on disk, 3 computed" in chunked.stderr
+    assert len(list((tmp_path / "chunks").glob("*.npz"))) == 3
+
+
 @pytest.mark.parametrize("args, message", [
     (["world", "8,0"], "outside the interior"),
     (["world", "0,-1"], "outside the interior"),
@@ -82,6 +91,12 @@ def test_rank_random_family_is_reproducible():
     (["world", "--sensor-range", "0"], "sensor range"),
     (["world", "--lateral", "hop"], "invalid choice"),
     (["fly"], "invalid choice"),
+    (["rank", "--family", "one-block", "--scheduler", "bogus"], "malformed scheduler"),
+    (["rank", "--family", "one-block", "--scheduler", "tcp://host"], "malformed scheduler"),
+    (["rank", "--family", "one-block", "--scheduler", "tcp://host:0"], "malformed scheduler"),
+    (["rank", "--family", "one-block", "--workers", "0"], "must be a positive integer"),
+    (["rank", "--family", "one-block", "--chunk-worlds", "-2"], "must be a positive integer"),
+    (["rank", "--family", "one-block", "--chunk-worlds", "many"], "must be a positive integer"),
 ])
 def test_bad_input_gets_one_line_and_status_2(args, message):
     p = run(*args)
