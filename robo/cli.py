@@ -187,6 +187,10 @@ def main(argv=None) -> int:
     except (UsageError, ValueError) as e:
         print(f"robo: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("robo: interrupted (a chunked run keeps its finished chunks: run the same command to resume)",
+              file=sys.stderr)
+        return 130
     print(json.dumps(out) if args.json else text)
     return 0
 
