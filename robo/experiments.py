@@ -12,7 +12,7 @@ import pandas as pd
 
 from . import batch
 from .blockworld import SimulatorOptions, World
-from .families import Family
+from .families import Family, parse_family
 from .mdp import GAMMA, utility, value_iteration
 from .policies import extend, random_optimal_policy, random_policy
 from .realization import observe, realize
@@ -81,6 +81,29 @@ def transfer(sources: Sequence[World], family: Family, options: SimulatorOptions
         from . import distributed
         u = distributed.family_utilities(policies, family.worlds, options, reward, gamma, engine).utility
     return _table(sources, own.n_states, u)
+
+
+def best_by_blocks(family: Family, table: pd.DataFrame, sources: Sequence[str] = ("one-block", "two-block"),
+                   options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                   ties: str = "exact", gamma: float = GAMMA, engine=None) -> pd.DataFrame:
+    """The best world of each family in ``sources`` and of ``family`` itself, all evaluated over ``family``.
+
+    ``table`` is :func:`rank` of ``family``; each source family is ranked over
+    itself and its best world's random optimal policy is evaluated over
+    ``family`` (:func:`transfer`). Columns: ``source`` (the family the world
+    is best in), ``n_blocks``, ``blocks``, ``n_states``, ``utility`` (over
+    ``family``). Does Sect. 9.1's trend, better with more blocks up to three,
+    hold? Compare the utilities down the table.
+    """
+    best = [rank(parse_family(name), options, reward, ties, gamma).iloc[0] for name in sources]
+    moved = transfer([World(b.blocks) for b in best], family, options, reward, ties, gamma, engine)
+    rows = [{"source": name, "blocks": moved.blocks[i], "n_states": int(moved.n_states[i]),
+             "utility": float(moved.utility[i])} for name, i in zip(sources, np.argsort(moved.world.to_numpy()))]
+    top = table.iloc[0]
+    rows.append({"source": family.name, "blocks": top.blocks, "n_states": int(top.n_states), "utility": float(top.utility)})
+    out = pd.DataFrame(rows)
+    out.insert(1, "n_blocks", [len(b) for b in out.blocks])
+    return out
 
 
 def _table(worlds, n_states, utility) -> pd.DataFrame:
