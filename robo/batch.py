@@ -183,7 +183,7 @@ BUCKETS = tuple(sorted(set(range(33)) | set(range(36, 65, 4)) | set(range(72, 12
 BATCH_BYTES = 64 * 2 ** 20
 
 
-def _row_ids(policies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def distinct_rows(policies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Number the distinct rows of the policies: ``rows[ids[i, s]] == policies[i, s]``."""
     K, n, n_actions = policies.shape
     flat = np.ascontiguousarray(policies.reshape(-1, n_actions) + 0.0)  # + 0.0 turns -0.0 into 0.0
@@ -297,16 +297,19 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     gamma = check_gamma(gamma)
     policies = np.asarray(policies, float)
     worlds = np.arange(len(realizations)) if worlds is None else np.asarray(worlds, np.int64)
-    rows, ids = _row_ids(policies)
+    rows, ids = distinct_rows(policies)
     chunks = [worlds[i:i + chunk_worlds] for i in range(0, worlds.size, chunk_worlds)]
     # threadpool_limits sets a process-wide count, so it is held around the whole pool
     with threadpool_limits(1), ThreadPoolExecutor(workers or os.cpu_count() or 1) as pool:
-        parts = list(pool.map(lambda ch: _cross_chunk(rows, ids, realizations, ch, gamma), chunks))
+        parts = list(pool.map(lambda ch: cross_chunk(rows, ids, realizations, ch, gamma), chunks))
     return np.concatenate(parts, 1) if parts else np.empty((policies.shape[0], 0))
 
 
-def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
-    """``U[:, j]`` for the worlds ``chunk``: the work of one chunk, shape ``(K, len(chunk))``.
+def cross_chunk(rows, ids, realizations: Realizations, chunk, gamma: float = GAMMA) -> np.ndarray:
+    """``U[:, chunk]``: the work of one chunk of :func:`cross_utilities`, shape ``(K, len(chunk))``.
+
+    The policies come as :func:`distinct_rows`: ``rows`` ``(R, A)`` and
+    ``ids`` ``(K, |S|)``; ``chunk`` indexes the members of ``realizations``.
 
     Every pair's arithmetic depends on that pair (and the whole policy set, which
     picks the reference rows) alone, never on the chunk or the thread, so any

@@ -30,6 +30,7 @@ installed, at the same code), or a :class:`~dask.distributed.Client`.
 """
 from __future__ import annotations
 
+import ast
 import dataclasses
 import fcntl
 import hashlib
@@ -87,13 +88,11 @@ class Engine:
 
     def __post_init__(self):
         check_scheduler(self.scheduler)
-        for name in ("workers", "chunk_worlds"):
-            value = getattr(self, name)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))
-                                      or value < 1):
+        for name, value in (("workers", self.workers), ("chunk_worlds", self.chunk_worlds)):
+            if value is None and name == "workers":
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if self.chunk_worlds is None:
-            raise ValueError("chunk_worlds must be a positive integer, got None")
 
 
 @dataclass(frozen=True)
@@ -133,11 +132,23 @@ def cache_dir() -> Path:
 
 
 def code_hash() -> str:
-    """A hash of the source of :data:`CODE_MODULES`."""
+    """A hash of the code of :data:`CODE_MODULES` (see :func:`code_digest`)."""
     h = hashlib.sha256()
     for name in CODE_MODULES:
-        h.update(name.encode() + b"\0" + (Path(__file__).parent / f"{name}.py").read_bytes() + b"\0")
+        h.update(f"{name}:{code_digest((Path(__file__).parent / f'{name}.py').read_text())};".encode())
     return h.hexdigest()
+
+
+def code_digest(source: str) -> str:
+    """A hash of Python source by its syntax tree: comments, docstrings and layout do not count."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body
+                and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)):
+            node.body = body[1:] or [ast.Pass()]
+    return hashlib.sha256(ast.dump(tree).encode()).hexdigest()
 
 
 def fingerprint() -> dict:
@@ -155,7 +166,7 @@ def evaluate_chunk(rows: np.ndarray, ids: np.ndarray, worlds: Sequence[World], o
     """
     start = time.perf_counter()
     realizations = observe(worlds, options, reward)
-    U = batch._cross_chunk(rows, ids, realizations, np.arange(len(worlds)), gamma)
+    U = batch.cross_chunk(rows, ids, realizations, np.arange(len(worlds)), gamma)
     return U, realizations.n_states.copy(), time.perf_counter() - start
 
 
@@ -263,7 +274,7 @@ def _open_run(run_dir: Path, manifest: dict, policies) -> tuple[np.ndarray, np.n
     if stored.exists():
         with np.load(stored) as z:
             return z["rows"], z["ids"]
-    rows, ids = batch._row_ids(np.asarray(policies(), float))
+    rows, ids = batch.distinct_rows(np.asarray(policies(), float))
     if ids.shape[0] != manifest["policies"]:
         raise RuntimeError(f"trained {ids.shape[0]} policies, planned {manifest['policies']}")
     _write_atomic(stored, lambda f: np.savez(f, rows=rows, ids=ids))
@@ -380,7 +391,7 @@ def _scheduler(engine: Engine | None):
     elif scheduler in (None, "local"):
         n = engine.workers or os.cpu_count() or 1
         with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                          dashboard_address=None, silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+                          dashboard_address=":0", silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
             yield client, f"a local cluster of {n} worker processes", n
     else:
         try:

@@ -23,7 +23,7 @@ ONE_BLOCK = parse_family("one-block")
 @pytest.fixture(scope="module")
 def client():
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster) as c:
+                      dashboard_address=":0") as cluster, Client(cluster) as c:
         yield c
 
 
@@ -96,6 +96,14 @@ def test_other_settings_never_reuse_chunks(tmp_path, monkeypatch):
     assert all(r.cost.run_dir.parent == tmp_path / "runs" for r in runs)
     assert not np.array_equal(runs[0].utility, runs[1].utility)
     assert np.array_equal(runs[0].utility, runs[2].utility)
+
+
+def test_code_digest_ignores_comments_and_docstrings_but_not_code():
+    source = 'def f(x):\n    """Twice x."""\n    return 2 * x  # doubled\n'
+    same = '# a module\ndef f(x):\n    """Double it."""\n\n    return 2 * x\n'
+    assert distributed.code_digest(source) == distributed.code_digest(same)
+    assert distributed.code_digest(source) != distributed.code_digest(source.replace("2 * x", "3 * x"))
+    assert distributed.code_digest(source) != distributed.code_digest('def f(x):\n    return 2 * x\n"""a string"""\n')
 
 
 def test_a_run_directory_holding_other_settings_is_refused(tmp_path):
