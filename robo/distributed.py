@@ -26,7 +26,15 @@ The scheduler is ``None`` or ``"local"`` (a :class:`~dask.distributed.LocalClust
 of worker processes on this machine, one per core unless ``workers`` says),
 ``"synchronous"`` (every chunk in this process, no Dask), the address of a
 running Dask scheduler such as ``"tcp://10.0.0.5:8786"`` (its workers need robo
-installed, at the same code), or a :class:`~dask.distributed.Client`.
+installed, at the same code), or a :class:`~dask.distributed.Client`. A script
+that starts a local cluster must guard its work with ``if __name__ == "__main__":``,
+as every program whose worker processes are spawned must (notebooks and the
+``robo`` command need nothing).
+
+Cost, for scale: the three-block family is 5,278 policies in 10,416 rotation
+classes, about 55 million pairs, 326 chunks of 32 worlds; a chunk takes about
+6 s on one core of a quiet machine, so the run takes about 15 minutes on two.
+Its chunks fill about 450 MB, and each worker peaks at about 700 MB.
 """
 from __future__ import annotations
 
