@@ -24,7 +24,7 @@ from .mdp import ACCURACY, GAMMA, check_gamma
 from .policies import EXACT_TOLERANCE, TIES
 from . import symmetry
 from .blockworld import SimulatorOptions
-from .extension import UNIFORM, Extension, as_extension, extend_family
+from .extension import UNIFORM, Extension, extend_family
 from .realization import Realizations, observe
 from .rewards import RewardFunction
 
@@ -184,7 +184,7 @@ BUCKETS = tuple(sorted(set(range(33)) | set(range(36, 65, 4)) | set(range(72, 12
 BATCH_BYTES = 64 * 2 ** 20
 
 
-def _row_ids(policies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def distinct_rows(policies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Number the distinct rows of the policies: ``rows[ids[i, s]] == policies[i, s]``."""
     K, n, n_actions = policies.shape
     flat = np.ascontiguousarray(policies.reshape(-1, n_actions) + 0.0)  # + 0.0 turns -0.0 into 0.0
@@ -193,14 +193,47 @@ def _row_ids(policies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return flat[first], ids.reshape(K, n).astype(np.int32)
 
 
-def _mode(ids: np.ndarray) -> np.ndarray:
-    """The most common value of each column (the smallest among equals), shape ``(n,)``."""
+def _mode(ids: np.ndarray, n_values: int | None = None) -> np.ndarray:
+    """The most common value of each column (the smallest among equals), shape ``(n,)``.
+
+    ``ids`` holds values in ``0..n_values - 1``; with few values they are counted
+    one at a time, which is much faster than sorting the columns.
+    """
+    n_values = int(ids.max(initial=-1)) + 1 if n_values is None else n_values
+    if n_values <= 64:
+        counts = np.stack([(ids == t).sum(0) for t in range(n_values)]) if ids.size else np.zeros((1, ids.shape[1]))
+        return counts.argmax(0).astype(ids.dtype)  # argmax: the first, so the smallest, of equal counts
     srt = np.sort(ids, axis=0)
     pos = np.arange(ids.shape[0])[:, None]
     change = np.ones(srt.shape, bool)
     change[1:] = srt[1:] != srt[:-1]
     run = pos - np.maximum.accumulate(np.where(change, pos, 0), axis=0)
     return srt[run.argmax(0), np.arange(ids.shape[1])]
+
+
+def _mix(coef: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``out[u] = sum_a coef[u, a] * x[a]`` for ``coef (T, A)``, ``x (A, ...)``: shape ``(T, ...)``.
+
+    Summed action by action in a fixed order, not by BLAS, so each entry's bits
+    do not depend on how many rows ``coef`` has (that is, on the chunk).
+    """
+    out = coef[:, 0].reshape((-1,) + (1,) * (x.ndim - 1)) * x[0]
+    for a in range(1, coef.shape[1]):
+        out += coef[:, a].reshape((-1,) + (1,) * (x.ndim - 1)) * x[a]
+    return out
+
+
+def _mix_rows(coef: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``out[q] = sum_a coef[q, a] * x[a, q]`` for ``coef (Q, A)``, ``x (A, Q, ...)``: shape ``(Q, ...)``.
+
+    Summed action by action in a fixed order, not by BLAS, so each entry's bits
+    depend on its own row alone, never on how many rows there are (the chunk).
+    """
+    shape = (-1,) + (1,) * (x.ndim - 2)
+    out = coef[:, 0].reshape(shape) * x[0]
+    for a in range(1, coef.shape[1]):
+        out += coef[:, a].reshape(shape) * x[a]
+    return out
 
 
 def _world_blocks(realizations: Realizations, worlds, ref: np.ndarray, dev_rows: np.ndarray,
@@ -226,12 +259,12 @@ def _world_blocks(realizations: Realizations, worlds, ref: np.ndarray, dev_rows:
         M = np.linalg.inv(np.eye(n) - gamma * model.policy_matrix(refw))
         v0 = M @ r0
         a, b = np.searchsorted(dev_state, (lo, lo + n))
-        s, coef = dev_state[a:b] - lo, dev_rows[a:b]
-        # sum_a ref_a (P_a M) = P_0 M = (M - I) / gamma, and P_0 v_0 = (v_0 - r_0) / gamma
-        PM = model.apply(M)[:, s, :]  # (A, m, n)
-        pm.append((np.einsum("ma,amt->mt", coef, PM) - ((M - np.eye(n)) / gamma)[s]).ravel())
-        dr.append(np.einsum("ma,am->m", coef, model.r[:, s]) - r0[s])
-        dv0.append(np.einsum("ma,am->m", coef, model.apply(v0)[:, s]) - ((v0 - r0) / gamma)[s])
+        s, rows = dev_state[a:b] - lo, dev_rows[a:b]
+        # sum_a ref_a (P_a M) = P_0 M = (M - I) / gamma, and P_0 v_0 = (v_0 - r_0) / gamma, so the
+        # reference part is subtracted exactly once; coefficients are the held rows themselves
+        pm.append((_mix_rows(rows, model.apply(M)[:, s, :]) - ((M - np.eye(n)) / gamma)[s]).ravel())
+        dr.append(_mix_rows(rows, model.r[:, s]) - r0[s])
+        dv0.append(_mix_rows(rows, model.apply(v0)[:, s]) - ((v0 - r0) / gamma)[s])
         c.append(M.mean(0))
         cr0.append(c[-1] @ r0)
         base.append(stored + n * np.arange(b - a))
@@ -286,28 +319,45 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     gamma = check_gamma(gamma)
     policies = np.asarray(policies, float)
     worlds = np.arange(len(realizations)) if worlds is None else np.asarray(worlds, np.int64)
-    rows, ids = _row_ids(policies)
+    rows, ids = distinct_rows(policies)
     chunks = [worlds[i:i + chunk_worlds] for i in range(0, worlds.size, chunk_worlds)]
+    # threadpool_limits sets a process-wide count, so it is held around the whole pool
     with threadpool_limits(1), ThreadPoolExecutor(workers or os.cpu_count() or 1) as pool:
-        parts = list(pool.map(lambda ch: _cross_chunk(rows, ids, realizations, ch, gamma), chunks))
+        parts = list(pool.map(lambda ch: cross_chunk(rows, ids, realizations, ch, gamma), chunks))
     return np.concatenate(parts, 1) if parts else np.empty((policies.shape[0], 0))
 
 
-def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
+def cross_chunk(rows, ids, realizations: Realizations, chunk, gamma: float = GAMMA) -> np.ndarray:
+    """``U[:, chunk]``: the work of one chunk of :func:`cross_utilities`, shape ``(K, len(chunk))``.
+
+    The policies come as :func:`distinct_rows`: ``rows`` ``(R, A)`` and
+    ``ids`` ``(K, |S|)``; ``chunk`` indexes the members of ``realizations``.
+
+    Every pair's arithmetic depends on that pair (and the whole policy set, which
+    picks the reference rows) alone, never on the chunk or the thread, so any
+    chunking gives the same bits. BLAS and LAPACK run on one thread here for that
+    reason: their threaded kernels may sum in another order.
+    """
+    with threadpool_limits(1):
+        return _cross_chunk_serial(rows, ids, realizations, np.asarray(chunk, np.int64), gamma)
+
+
+def _cross_chunk_serial(rows, ids, realizations: Realizations, chunk, gamma):
     K = ids.shape[0]
     sizes = realizations.n_states[chunk]
     offsets = np.concatenate([[0], np.cumsum(sizes)])
-    codes = np.concatenate([realizations.local_states(w) for w in chunk])
+    codes = np.concatenate([realizations.local_states(w) for w in chunk]) if chunk.size else np.zeros(0, np.int64)
     world = np.repeat(np.arange(chunk.size), sizes)  # chunk-local world of each state
     local = np.arange(codes.size) - offsets[world]
     held = ids[:, codes]  # (K, n_chunk): the row each policy holds in each state
-    ref_id = _mode(held)
+    ref_id = _mode(held, rows.shape[0])
     pol_i, g = np.nonzero(held != ref_id[None, :])  # sorted by policy, then state: D in increasing order
     # the distinct deviations (state, row held), numbered by state first
-    key = g.astype(np.int64) * rows.shape[0] + held[pol_i, g]
-    dev_key, dev = np.unique(key, return_inverse=True)
+    dev_key, dev = np.unique(g.astype(np.int64) * rows.shape[0] + held[pol_i, g], return_inverse=True)
     dev_state, dev_row = np.divmod(dev_key, rows.shape[0])
     pm, dr, dv0, c, cr0, base = _world_blocks(realizations, chunk, rows[ref_id], rows[dev_row], dev_state, gamma)
+    zero = pm.size  # padded rows of (Delta M)_DD read from a block of zeros after pm
+    pm = np.concatenate([pm, np.zeros(int(sizes.max(initial=0)))])
 
     out = np.repeat(cr0[None, :], K, 0)  # pairs with k = 0
     pair = pol_i * chunk.size + world[g]
@@ -315,15 +365,13 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
     start = np.concatenate([[0], np.cumsum(k)[:-1]])
     order = np.argsort(k, kind="stable")
     edges = np.searchsorted(k[order], BUCKETS, side="right")
-    for lo, hi in zip(edges[:-1], edges[1:]):
+    for kmax, lo, hi in zip(BUCKETS[1:], edges[:-1], edges[1:]):
+        # every pair is padded to its bucket's bound, whatever else the chunk holds
         pairs = order[lo:hi]
-        if pairs.size == 0 or k[pairs[0]] == 0:
-            continue
-        kmax = int(k[pairs[-1]])
         step = max(1, BATCH_BYTES // (8 * kmax * kmax))
+        t = np.arange(kmax)
         for b in range(0, pairs.size, step):
             p = pairs[b:b + step]
-            t = np.arange(kmax)
             valid = t[None, :] < k[p, None]
             e = np.where(valid, start[p, None] + t[None, :], start[p, None])  # (P, kmax), padded
             D, q = g[e], dev[e]
@@ -331,8 +379,8 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
             loc = local[D]
             drD = np.where(valid, dr[q], 0.0)
             dv0D = np.where(valid, dv0[q], 0.0)
-            row = np.where(valid, base[q], -1)  # padded rows read as zero
-            dm = np.where(row[:, :, None] >= 0, pm[row[:, :, None] + loc[:, None, :]], 0.0)  # (Delta M)_DD
+            row = np.where(valid, base[q], zero)
+            dm = np.take(pm, row[:, :, None] + loc[:, None, :])  # (Delta M)_DD, padded rows zero
             y = dv0D + np.einsum("ptu,pu->pt", dm, drD)
             dm *= -gamma
             dm[:, t, t] += 1.0  # B = I - gamma (Delta M)_DD
@@ -344,6 +392,77 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
 
 # --- The experiment of Sects. 8 and 9 ----------------------------------------------------------
 
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """Which policies the experiment trains and in which worlds it evaluates them.
+
+    Rotated worlds have identical realizations, so each rotation class is
+    observed and evaluated in once, through its first member, and weighted by
+    its size. When the family is closed under the symmetry of the square,
+    mirror images also generalize equally well, so one policy is trained per
+    class of the whole group. Shapes: ``C`` rotation classes, ``K`` trained
+    policies, ``W`` worlds.
+    """
+
+    evaluated: np.ndarray  # (C,) the world representing each rotation class, in increasing order
+    weight: np.ndarray  # (C,) the size of each rotation class
+    trained: np.ndarray  # (K,) the rotation classes whose random optimal policy is trained
+    policy_of: np.ndarray  # (W,) the trained policy whose value each world takes
+    class_of: np.ndarray  # (W,) the rotation class of each world
+
+    def spread(self, u_trained: np.ndarray) -> np.ndarray:
+        """Per-world values ``(W,)`` from per-policy values ``(K,)``."""
+        return np.asarray(u_trained)[self.policy_of]
+
+
+def plan(worlds, closed_under_symmetry: bool = False) -> Plan:
+    """The :class:`Plan` of the experiment on ``worlds``."""
+    worlds = list(worlds)
+    rotation = symmetry.classes(worlds, range(4))
+    _, rep, weight = np.unique(rotation, return_index=True, return_counts=True)
+    if closed_under_symmetry:  # one policy per class of the whole group, taken from the rotation reps
+        _, trained = np.unique(symmetry.classes([worlds[i] for i in rep]), return_index=True)
+        group = symmetry.classes(worlds)
+    else:
+        trained, group = np.arange(rep.size), rotation
+    return Plan(rep, weight, trained, _class_index(group, rep[trained]), _class_index(rotation, rep))
+
+
+def family_means(blocks, weight) -> np.ndarray:
+    """``sum_j weight[j] U[:, j] / sum(weight)`` from the column blocks of ``U`` ``(K, C)``, in order.
+
+    Compensated (Neumaier) summation, one column at a time in world order, so
+    the result does not depend on how ``U`` was cut into blocks. Shape ``(K,)``.
+    """
+    weight = np.asarray(weight, float)
+    total = comp = None
+    j = 0
+    for block in blocks:
+        block = np.asarray(block, float)
+        for col in block.T:
+            x = col * weight[j]
+            if total is None:
+                total, comp = x.copy(), np.zeros_like(x)
+            else:
+                t = total + x
+                comp += np.where(np.abs(total) >= np.abs(x), (total - t) + x, (x - t) + total)
+                total = t
+            j += 1
+    if j != weight.size:
+        raise ValueError(f"family_means got {j} columns for {weight.size} weights")
+    return (total + comp) / weight.sum()
+
+
+def train(realizations: Realizations, gamma: float = GAMMA, ties: str = "exact",
+          extension: Extension | str = UNIFORM) -> np.ndarray:
+    """The extended random optimal policy of each realization, shape ``(W, |S|, A)``.
+
+    ``extension`` is the rule for states a world never showed (default the
+    paper's uniform rule; see :mod:`robo.extension`).
+    """
+    return extend_family(random_optimal_policies(union(realizations), gamma, ties=ties), realizations, extension)
+
+
 def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOptions(),
                              reward: RewardFunction = RewardFunction(), gamma: float = GAMMA,
                              ties: str = "exact", closed_under_symmetry: bool = False,
@@ -351,35 +470,27 @@ def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOption
                              extension: Extension | str = UNIFORM) -> tuple[np.ndarray, np.ndarray]:
     """:math:`V_{\\mathbf{E}}(\\pi_i^{rand*})` for every world of a family, and its |S_E|.
 
-    ``extension`` is the rule for states a world never showed, an
-    :class:`robo.extension.Extension` or a rule name (default the paper's
-    uniform rule; see :mod:`robo.extension`).
-
-    Rotated worlds have identical realizations, so each rotation class is
-    observed, solved and evaluated in once and weighted by its size. When the
-    family is closed under the symmetry of the square, mirror images also
-    generalize equally well (under either extension rule, whose extensions
-    mirror with the realization), so one policy per symmetry class is evaluated.
-    Returns ``(utility, n_states)``, each of shape ``(len(worlds),)``.
+    Trains and evaluates as :func:`plan` says (either extension rule mirrors
+    with the realization, so the symmetry shortcut holds for both);
+    :mod:`robo.distributed` runs the same work in resumable chunks. Returns
+    ``(utility, n_states)``, each of shape ``(len(worlds),)``.
     """
     worlds = list(worlds)
-    extension = as_extension(extension)
-    rotation = symmetry.classes(worlds, range(4))
-    _, rep, weight = np.unique(rotation, return_index=True, return_counts=True)
-    realizations = observe([worlds[i] for i in rep], options, reward)
-    if closed_under_symmetry:  # one policy per class of the whole group, taken from the rotation reps
-        _, trained = np.unique(symmetry.classes([worlds[i] for i in rep]), return_index=True)
-    else:
-        trained = np.arange(rep.size)
-    sub = realizations.subset(trained)
-    policies = extend_family(random_optimal_policies(union(sub), gamma, ties=ties), sub, extension)
+    p = plan(worlds, closed_under_symmetry)
+    realizations = observe([worlds[i] for i in p.evaluated], options, reward)
+    policies = train(realizations.subset(p.trained), gamma, ties, extension)
     U = cross_utilities(policies, realizations, gamma, workers=workers)  # (trained, rotation classes)
-    u_trained = U @ weight / weight.sum()
-    # every world takes the value of its trained representative
-    group = symmetry.classes(worlds) if closed_under_symmetry else rotation
-    value = np.empty(group.max() + 1)
-    value[group[rep[trained]]] = u_trained
-    return value[group], realizations.n_states[_class_index(rotation, rep)]
+    return p.spread(family_means([U], p.weight)), realizations.n_states[p.class_of]
+
+
+def family_utilities(policies, worlds, options: SimulatorOptions = SimulatorOptions(),
+                     reward: RewardFunction = RewardFunction(), gamma: float = GAMMA,
+                     workers: int | None = None) -> np.ndarray:
+    """:math:`V_{\\mathbf{E}}(\\pi)` over the family ``worlds`` of each policy ``(K, |S|, A)``: shape ``(K,)``."""
+    worlds = list(worlds)
+    p = plan(worlds)
+    U = cross_utilities(policies, observe([worlds[i] for i in p.evaluated], options, reward), gamma, workers=workers)
+    return family_means([U], p.weight)
 
 
 def _class_index(labels: np.ndarray, rep: np.ndarray) -> np.ndarray:
@@ -391,9 +502,5 @@ def _class_index(labels: np.ndarray, rep: np.ndarray) -> np.ndarray:
 
 def optimal_policies(m: UnionMDP, gamma: float = GAMMA, tie_rule: str = "first", **ties) -> np.ndarray:
     """A deterministic optimal policy of every member (:func:`robo.policies.optimal_policy`), ``(N, A)``."""
-    from .policies import TIE_RULES
-    if tie_rule not in TIE_RULES:
-        raise ValueError(f"tie_rule must be one of {TIE_RULES}, got {tie_rule!r}")
-    mask = optimal_actions(m, gamma, **ties)
-    pick = mask.argmax(1) if tie_rule == "first" else mask.shape[1] - 1 - mask[:, ::-1].argmax(1)
-    return np.eye(mask.shape[1])[pick]
+    from .policies import pick_optimal
+    return pick_optimal(optimal_actions(m, gamma, **ties), tie_rule)

@@ -5,12 +5,14 @@ explicitly, and returns values or a tidy DataFrame.
 """
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 import pandas as pd
 
 from . import batch
 from .blockworld import ACTIONS, SENSORS, SimulatorOptions, World, decode
-from .families import Family, random_worlds
+from .families import Family, parse_family, random_worlds
 from .mdp import GAMMA, evaluate, utility, value_iteration
 from .policies import extend, optimal_policy, optimal_values, random_optimal_policy, random_policy, restrict
 from .realization import observe, realize
@@ -40,15 +42,74 @@ def generalize(world: World, family: Family, options: SimulatorOptions = DEFAULT
 
 
 def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
-         ties: str = "exact", gamma: float = GAMMA) -> pd.DataFrame:
+         ties: str = "exact", gamma: float = GAMMA, engine=None) -> pd.DataFrame:
     """Every world of ``family``, the one that generalizes best first (Sect. 8).
 
     Columns: ``world`` (index in the family), ``blocks``, ``n_states``, ``utility``.
+    With ``engine`` (a :class:`robo.distributed.Engine`) the work runs in
+    resumable chunks on Dask, with the same numbers, and ``table.attrs["cost"]``
+    holds the run's :class:`robo.distributed.Cost`; without, in this process.
     """
-    u, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
-                                                 family.closed_under_symmetry)
-    table = pd.DataFrame({"world": np.arange(len(family)), "blocks": [w.blocks for w in family.worlds],
-                          "n_states": n_states, "utility": u})
+    if engine is None:
+        u, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
+                                                     family.closed_under_symmetry)
+    else:
+        from . import distributed
+        res = distributed.generalization_utilities(family.worlds, options, reward, gamma, ties,
+                                                   family.closed_under_symmetry, engine)
+        table = _table(family.worlds, res.n_states, res.utility)
+        table.attrs["cost"] = res.cost
+        return table
+    return _table(family.worlds, n_states, u)
+
+
+def transfer(sources: Sequence[World], family: Family, options: SimulatorOptions = DEFAULT_OPTIONS,
+             reward: RewardFunction = DEFAULT_REWARD, ties: str = "exact", gamma: float = GAMMA,
+             engine=None) -> pd.DataFrame:
+    """The random optimal policy of each source world, evaluated over ``family``, best first.
+
+    For instance the best one- and two-block worlds over the three-block
+    family. Columns: ``world`` (index in ``sources``), ``blocks``,
+    ``n_states`` (|S_E| of the source world itself), ``utility``
+    (:math:`V_{\\mathbf{E}}(\\pi^{rand*})` over ``family``). ``engine`` as in :func:`rank`.
+    """
+    sources = list(sources)
+    own = observe(sources, options, reward)
+    policies = batch.train(own, gamma, ties)
+    if engine is None:
+        u = batch.family_utilities(policies, family.worlds, options, reward, gamma)
+    else:
+        from . import distributed
+        u = distributed.family_utilities(policies, family.worlds, options, reward, gamma, engine).utility
+    return _table(sources, own.n_states, u)
+
+
+def best_by_blocks(family: Family, table: pd.DataFrame, sources: Sequence[str] = ("one-block", "two-block"),
+                   options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                   ties: str = "exact", gamma: float = GAMMA, engine=None) -> pd.DataFrame:
+    """The best world of each family in ``sources`` and of ``family`` itself, all evaluated over ``family``.
+
+    ``table`` is :func:`rank` of ``family``; each source family is ranked over
+    itself and its best world's random optimal policy is evaluated over
+    ``family`` (:func:`transfer`). Columns: ``source`` (the family the world
+    is best in), ``n_blocks``, ``blocks``, ``n_states``, ``utility`` (over
+    ``family``). Does Sect. 9.1's trend, better with more blocks up to three,
+    hold? Compare the utilities down the table.
+    """
+    best = [rank(parse_family(name), options, reward, ties, gamma).iloc[0] for name in sources]
+    moved = transfer([World(b.blocks) for b in best], family, options, reward, ties, gamma, engine)
+    rows = [{"source": name, "blocks": moved.blocks[i], "n_states": int(moved.n_states[i]),
+             "utility": float(moved.utility[i])} for name, i in zip(sources, np.argsort(moved.world.to_numpy()))]
+    top = table.iloc[0]
+    rows.append({"source": family.name, "blocks": top.blocks, "n_states": int(top.n_states), "utility": float(top.utility)})
+    out = pd.DataFrame(rows)
+    out.insert(1, "n_blocks", [len(b) for b in out.blocks])
+    return out
+
+
+def _table(worlds, n_states, utility) -> pd.DataFrame:
+    table = pd.DataFrame({"world": np.arange(len(worlds)), "blocks": [w.blocks for w in worlds],
+                          "n_states": np.asarray(n_states), "utility": np.asarray(utility)})
     return table.sort_values("utility", ascending=False, kind="stable").reset_index(drop=True)
 
 

@@ -83,9 +83,13 @@ def optimal_policy(mdp: MDP, gamma: float = GAMMA, *, tie_rule: str = "first", *
     :data:`TIE_RULES` name the preference order outright, such as
     ``"left-forward-right"``.
     """
+    return pick_optimal(optimal_actions(mdp, gamma, **ties), tie_rule)
+
+
+def pick_optimal(mask: np.ndarray, tie_rule: str = "first") -> np.ndarray:
+    """One action of each row of an optimal-action mask ``(n, A)``, by ``tie_rule``; a policy ``(n, A)``."""
     if tie_rule not in TIE_RULES:
         raise ValueError(f"tie_rule must be one of {', '.join(TIE_RULES)}, got {tie_rule!r}")
-    mask = optimal_actions(mdp, gamma, **ties)
     order = np.array(PREFERENCES[tie_rule])
     pick = order[mask[:, order].argmax(1)]
     return np.eye(mask.shape[1])[pick]
