@@ -17,6 +17,7 @@ parts:
       - file: book/scorecard
   - caption: Beyond the paper
     chapters:
+      - file: book/three-block
       - file: book/predictors
       - file: book/extension-by-similarity
       - file: book/learning

@@ -16,6 +16,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from . import paths
 
@@ -37,6 +38,8 @@ def _canonical(value):
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {"__type__": type(value).__name__,
                 **{f.name: _canonical(getattr(value, f.name)) for f in dataclasses.fields(value)}}
+    if isinstance(value, pd.DataFrame):
+        return {"__frame__": hashlib.sha256(value.to_csv().encode()).hexdigest()}
     if isinstance(value, np.ndarray):
         return {"__array__": hashlib.sha256(np.ascontiguousarray(value).tobytes()).hexdigest(),
                 "shape": value.shape, "dtype": str(value.dtype)}

@@ -65,6 +65,13 @@ def _cells(value):
     return value
 
 
+def _scheduler(value):
+    from .distributed import SCHEDULER_HELP, check_scheduler
+    if not isinstance(value, str):
+        raise ValueError(f"must be {SCHEDULER_HELP}, got {value!r}")
+    return check_scheduler(value)
+
+
 def _pose(value):
     parts = str(value).split(",")
     try:
@@ -184,7 +191,7 @@ CHAPTERS = (
     ChapterSpec("extension", "The state action space and extension (Sect. 5, Examples 2-3)",
                 SETTINGS + _pick("b1", "b2", "b3")),
     ChapterSpec("optimal-actions", "Random optimal policies (Sect. 6, Example 4)", SETTINGS + _pick("b1", "b2", "b3") + (
-        Parameter("family", "one-block", _family, f"family to generalize over ({FAMILY_HELP})"),
+        Parameter("comparison_family", "one-block", _family, f"family to compare the policies over ({FAMILY_HELP})"),
         Parameter("tie_rule", "first", _choice(TIE_RULES), "which optimal action a deterministic π* takes"),
     )),
     ChapterSpec("how-many-blocks", "How many blocks? (Sect. 9.1)", SETTINGS + (
@@ -195,6 +202,12 @@ CHAPTERS = (
     )),
     ChapterSpec("one-block", "One-block environments (Sect. 9.2)", SETTINGS),
     ChapterSpec("two-block", "Two-block environments (Sect. 9.3)", SETTINGS),
+    ChapterSpec("three-block", "Three-block environments (beyond the paper)", SETTINGS + (
+        Parameter("family", "random:3:500:0", _family,
+                  "the family: a sample of three-block worlds by default, three-block for all 41,664"),
+        Parameter("scheduler", "local", _scheduler, "where the chunks run: local, synchronous or tcp://HOST:PORT"),
+        Parameter("chunk_worlds", 32, _integer(1), "evaluation worlds per chunk"),
+    )),
     ChapterSpec("recovered-figures", "Recovering the lost figures", (
         Parameter("tie_samples", 2000, _integer(1), "random tie-breakings of the empty world's optimal policy"),
         Parameter("seed", 0, _integer(0), "seed of the tie-breakings"),

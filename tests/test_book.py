@@ -81,6 +81,7 @@ def test_rerun_with_an_override_recomputes_that_chapter(small_book):
     (["-p", "gamma", "1.2"], "gamma must be in [0, 1)"),
     (["-p", "runs", "-1"], "must be an integer >= 2"),
     (["-p", "family", "seven-block"], "unknown family"),
+    (["-p", "scheduler", "tcp://nowhere"], "malformed scheduler"),
     (["-p", "lateral", "diagonal"], "must be one of turn, sidestep"),
     (["-p", "nonsense", "1"], "no chosen chapter declares parameter 'nonsense'"),
     (["--only", "no-such-chapter"], "unknown chapter"),
