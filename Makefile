@@ -1,10 +1,10 @@
-# The two commands of the README: `make test` and `make book`.
+# The commands of the README: `make test`, `make book` and `make benchmark`.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test book clean
+.PHONY: test book benchmark clean
 
 $(STAMP): requirements.txt pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,6 +15,10 @@ $(STAMP): requirements.txt pyproject.toml
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# Side-by-side timings (not part of the tests): about half an hour on 2 cores; tables to benchmarks/results/.
+benchmark: $(STAMP)
+	$(BIN)/python -m benchmarks $(BENCHMARK_ARGS)
 
 clean:
 	rm -rf $(VENV) _build .pytest_cache .hypothesis

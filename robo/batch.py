@@ -183,13 +183,23 @@ BUCKETS = tuple(sorted(set(range(33)) | set(range(36, 65, 4)) | set(range(72, 12
 BATCH_BYTES = 64 * 2 ** 20
 
 
-def _row_ids(policies: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Number the distinct rows of the policies: ``rows[ids[i, s]] == policies[i, s]``."""
+def _row_ids(policies: np.ndarray, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """Number the distinct rows of the policies: ``rows[ids[i, s]] == policies[i, s]``.
+
+    Rows are compared as bytes (``+ 0.0`` turns -0.0 into 0.0), ``chunk`` policies at a time.
+    """
     K, n, n_actions = policies.shape
-    flat = np.ascontiguousarray(policies.reshape(-1, n_actions) + 0.0)  # + 0.0 turns -0.0 into 0.0
-    keys = flat.view(np.dtype((np.void, flat.itemsize * n_actions))).ravel()
-    _, first, ids = np.unique(keys, return_index=True, return_inverse=True)
-    return flat[first], ids.reshape(K, n).astype(np.int32)
+    row = np.dtype((np.void, 8 * n_actions))
+
+    def keys(i):
+        return np.ascontiguousarray(policies[i:i + chunk].reshape(-1, n_actions) + 0.0).view(row).ravel()
+
+    starts = range(0, K, chunk)
+    distinct = np.unique(np.concatenate([np.unique(keys(i)) for i in starts])) if K else np.empty(0, row)
+    ids = np.empty((K, n), np.int32)
+    for i in starts:
+        ids[i:i + chunk] = np.searchsorted(distinct, keys(i)).reshape(-1, n)
+    return distinct.view(np.float64).reshape(-1, n_actions), ids
 
 
 def _mode(ids: np.ndarray) -> np.ndarray:
@@ -265,23 +275,119 @@ class _PoseModel:
         return np.bincount(idx, weights=weights, minlength=n * n).reshape(n, n)
 
 
+METHODS = ("low-rank", "dense", "sparse", "iterative")
+ITERATIVE_TOLERANCE = 1e-6
+
+
 def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, worlds=None,
-                    chunk_worlds: int = 32, workers: int | None = None) -> np.ndarray:
+                    chunk_worlds: int = 32, workers: int | None = None, method: str = "low-rank",
+                    tolerance: float = ITERATIVE_TOLERANCE) -> np.ndarray:
     """``U[i, j] = V_j(policies[i])`` for policies ``(K, |S|, A)`` on the state action space.
 
-    Exact (low-rank updates, see above). ``worlds`` picks the members to
-    evaluate in (default all); the result has shape ``(K, len(worlds))``.
-    Chunks of ``chunk_worlds`` worlds run on ``workers`` threads (default:
-    one per core).
+    ``worlds`` picks the members to evaluate in (default all); the result has
+    shape ``(K, len(worlds))``. Chunks of ``chunk_worlds`` worlds run on
+    ``workers`` threads (default: one per core). ``method`` says how each
+    pair's ``(I - gamma P_pi) v = r_pi`` is solved; all but the last are exact:
+
+    - ``"low-rank"`` (default): k x k Woodbury updates against a reference
+      policy per world (see above), the fastest;
+    - ``"dense"``: per world, batched ``numpy.linalg.solve`` of the stacked
+      ``(K, n, n)`` systems;
+    - ``"sparse"``: per world, one SuperLU factorization of the block diagonal
+      system of many pairs;
+    - ``"iterative"``: batched fixed-point evaluation ``v <- r_pi + gamma P_pi v``
+      on the sparse union of the chunk's worlds, stopped by McQueen's bounds
+      once every utility is within ``tolerance`` of its exact value.
     """
     gamma = check_gamma(gamma)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if not tolerance > 0:
+        raise ValueError(f"tolerance must be positive, got {tolerance!r}")
     policies = np.asarray(policies, float)
     worlds = np.arange(len(realizations)) if worlds is None else np.asarray(worlds, np.int64)
     rows, ids = _row_ids(policies)
     chunks = [worlds[i:i + chunk_worlds] for i in range(0, worlds.size, chunk_worlds)]
+    solve = {"low-rank": _cross_chunk, "dense": _dense_chunk, "sparse": _sparse_chunk,
+             "iterative": lambda *args: _iterative_chunk(*args, tolerance)}[method]
     with threadpool_limits(1), ThreadPoolExecutor(workers or os.cpu_count() or 1) as pool:
-        parts = list(pool.map(lambda ch: _cross_chunk(rows, ids, realizations, ch, gamma), chunks))
+        parts = list(pool.map(lambda ch: solve(rows, ids, realizations, ch, gamma), chunks))
     return np.concatenate(parts, 1) if parts else np.empty((policies.shape[0], 0))
+
+
+def _dense_chunk(rows, ids, realizations: Realizations, chunk, gamma):
+    """``method="dense"``: ``(I - gamma P_pi) v = r_pi`` for a stack of policies at once."""
+    out = np.empty((ids.shape[0], chunk.size))
+    for j, w in enumerate(chunk):
+        model = _PoseModel(realizations, w)
+        n = model.n
+        P = model.P.toarray().reshape(-1, n, n)  # (A, n, n)
+        pi = rows[ids[:, realizations.local_states(w)]]  # (K, n, A)
+        step = max(1, BATCH_BYTES // (8 * n * n))
+        for b in range(0, pi.shape[0], step):
+            p = pi[b:b + step]
+            system = np.eye(n) - gamma * np.einsum("ksa,ast->kst", p, P)
+            r_pi = np.einsum("ksa,as->ks", p, model.r)
+            out[b:b + step, j] = np.linalg.solve(system, r_pi[..., None])[..., 0].mean(1)
+    return out
+
+
+SPARSE_UNKNOWNS = 2 ** 16  # size of one block diagonal system
+
+
+def _sparse_chunk(rows, ids, realizations: Realizations, chunk, gamma):
+    """``method="sparse"``: many pairs of a world as one block diagonal sparse system."""
+    out = np.empty((ids.shape[0], chunk.size))
+    for j, w in enumerate(chunk):
+        model = _PoseModel(realizations, w)
+        n = model.n
+        pi = rows[ids[:, realizations.local_states(w)]]  # (K, n, A)
+        step = max(1, SPARSE_UNKNOWNS // n)
+        for b in range(0, pi.shape[0], step):
+            p = pi[b:b + step]
+            shift = (np.arange(p.shape[0]) * n)[:, None, None]
+            # pose q of policy i's block: (src[q], succ[q, a]) gets -gamma wt[q] pi_i(a | src[q])
+            value = (-gamma * model.wt[None, :, None]) * p[:, model.src]
+            nz = value != 0
+            i_rows = np.broadcast_to(shift + model.src[None, :, None], value.shape)[nz]
+            i_cols = (shift + model.succ[None])[nz]
+            size = p.shape[0] * n
+            system = sp.csc_matrix((value[nz], (i_rows, i_cols)), shape=(size, size)) \
+                + sp.identity(size, format="csc")
+            v = sla.splu(system).solve(np.einsum("ksa,as->ks", p, model.r).ravel())
+            out[b:b + step, j] = v.reshape(p.shape[0], n).mean(1)
+    return out
+
+
+def _iterative_chunk(rows, ids, realizations: Realizations, chunk, gamma, tolerance):
+    """``method="iterative"``: ``v <- r_pi + gamma P_pi v`` for all pairs of the chunk at once.
+
+    With ``d = v_new - v`` over one world's states, McQueen's bounds put
+    ``V^pi`` in ``v_new + gamma / (1 - gamma) [min d, max d]``: the midpoint
+    is within ``gamma / (1 - gamma) (max d - min d) / 2`` of it in every state.
+    """
+    m = union(realizations.subset(chunk))
+    starts, sizes = m.offsets[:-1], np.diff(m.offsets)
+    held = ids[:, np.concatenate([realizations.local_states(w) for w in chunk])]  # (K, N)
+    n_actions, n = m.r.shape
+    out = np.empty((ids.shape[0], chunk.size))
+    factor = gamma / (1 - gamma)
+    step = max(1, BATCH_BYTES // (8 * n_actions * n))
+    for b in range(0, held.shape[0], step):
+        pi = np.ascontiguousarray(rows[held[b:b + step]].transpose(2, 1, 0))  # (A, N, K)
+        r_pi = np.einsum("ank,an->nk", pi, m.r)
+        v = np.zeros_like(r_pi)
+        for _ in range(100_000):
+            new = r_pi + gamma * np.einsum("ank,ank->nk", pi, (m.P @ v).reshape(pi.shape))
+            d = new - v
+            hi, lo = np.maximum.reduceat(d, starts, 0), np.minimum.reduceat(d, starts, 0)  # (chunk, K)
+            v = new
+            if factor * (hi - lo).max(initial=0.0) / 2 < tolerance:
+                break
+        else:
+            raise RuntimeError("iterative evaluation did not converge")
+        out[b:b + step] = (np.add.reduceat(v, starts, 0) / sizes[:, None] + factor * (hi + lo) / 2).T
+    return out
 
 
 def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
@@ -333,32 +439,40 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
 
 # --- The experiment of Sects. 8 and 9 ----------------------------------------------------------
 
+CLASS_CHUNK = 4096  # worlds evaluated in per call of cross_utilities, to bound U's memory
+
+
 def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOptions(),
                              reward: RewardFunction = RewardFunction(), gamma: float = GAMMA,
                              ties: str = "exact", closed_under_symmetry: bool = False,
-                             workers: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+                             workers: int | None = None, use_symmetry: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """:math:`V_{\\mathbf{E}}(\\pi_i^{rand*})` for every world of a family, and its |S_E|.
 
     Rotated worlds have identical realizations, so each rotation class is
     observed, solved and evaluated in once and weighted by its size. When the
     family is closed under the symmetry of the square, mirror images also
     generalize equally well, so one policy per symmetry class is evaluated.
+    ``use_symmetry=False`` shares nothing: every world is observed and solved,
+    and every policy evaluated in every world (same numbers, far slower).
     Returns ``(utility, n_states)``, each of shape ``(len(worlds),)``.
     """
     worlds = list(worlds)
-    rotation = symmetry.classes(worlds, range(4))
+    rotation = symmetry.classes(worlds, range(4)) if use_symmetry else np.arange(len(worlds))
     _, rep, weight = np.unique(rotation, return_index=True, return_counts=True)
     realizations = observe([worlds[i] for i in rep], options, reward)
-    if closed_under_symmetry:  # one policy per class of the whole group, taken from the rotation reps
+    if closed_under_symmetry and use_symmetry:  # one policy per class of the whole group, from the rotation reps
         _, trained = np.unique(symmetry.classes([worlds[i] for i in rep]), return_index=True)
     else:
         trained = np.arange(rep.size)
     sub = realizations.subset(trained)
     policies = extend(random_optimal_policies(union(sub), gamma, ties=ties), sub)
-    U = cross_utilities(policies, realizations, gamma, workers=workers)  # (trained, rotation classes)
-    u_trained = U @ weight / weight.sum()
+    u_trained = np.zeros(trained.size)
+    for lo in range(0, rep.size, CLASS_CHUNK):  # U[trained, rotation classes], a slice at a time
+        block = np.arange(lo, min(lo + CLASS_CHUNK, rep.size))
+        u_trained += cross_utilities(policies, realizations, gamma, worlds=block, workers=workers) @ weight[block]
+    u_trained /= weight.sum()
     # every world takes the value of its trained representative
-    group = symmetry.classes(worlds) if closed_under_symmetry else rotation
+    group = symmetry.classes(worlds) if closed_under_symmetry and use_symmetry else rotation
     value = np.empty(group.max() + 1)
     value[group[rep[trained]]] = u_trained
     return value[group], realizations.n_states[_class_index(rotation, rep)]

@@ -77,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("rank", help="rank every world of a family by how well it generalizes over it")
     p.add_argument("--family", type=_family, required=True, help=FAMILY_HELP)
+    p.add_argument("--no-symmetry", dest="use_symmetry", action="store_false",
+                   help="share nothing between rotated or mirrored worlds: same numbers, far slower")
     _common(p)
     return parser
 
@@ -112,7 +114,7 @@ def cmd_generalize(args) -> dict:
 
 def cmd_rank(args) -> dict:
     from .experiments import rank
-    table = rank(args.family, **_settings(args))
+    table = rank(args.family, **_settings(args), use_symmetry=args.use_symmetry)
     worlds = [{"blocks": [list(c) for c in row.blocks], "n_states": int(row.n_states), "utility": float(row.utility)}
               for row in table.itertuples()]
     out = {"family": args.family.name, "n_worlds": len(worlds), "worlds": worlds}

@@ -39,13 +39,14 @@ def generalize(world: World, family: Family, options: SimulatorOptions = DEFAULT
 
 
 def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
-         ties: str = "exact", gamma: float = GAMMA) -> pd.DataFrame:
+         ties: str = "exact", gamma: float = GAMMA, use_symmetry: bool = True) -> pd.DataFrame:
     """Every world of ``family``, the one that generalizes best first (Sect. 8).
 
     Columns: ``world`` (index in the family), ``blocks``, ``n_states``, ``utility``.
+    ``use_symmetry=False`` computes every world and pair on its own (same numbers).
     """
     u, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
-                                                 family.closed_under_symmetry)
+                                                 family.closed_under_symmetry, use_symmetry=use_symmetry)
     table = pd.DataFrame({"world": np.arange(len(family)), "blocks": [w.blocks for w in family.worlds],
                           "n_states": n_states, "utility": u})
     return table.sort_values("utility", ascending=False, kind="stable").reset_index(drop=True)

@@ -118,10 +118,34 @@ class Realizations:
         return (self[w] for w in range(len(self)))
 
 
+OBSERVE_CHUNK = 1024  # worlds observed at once: bounds the temporaries (about 90 MB) of a large family
+
+
 def observe(worlds: Sequence[World], options: SimulatorOptions = SimulatorOptions(),
             reward: RewardFunction = RewardFunction()) -> Realizations:
-    """Observe every world at once and return their realizations."""
+    """Observe every world at once and return their realizations (vectorized, in chunks of worlds)."""
     worlds = tuple(worlds)
+    if len(worlds) <= OBSERVE_CHUNK:
+        return _observe(worlds, options, reward)
+    return concatenate([_observe(worlds[i:i + OBSERVE_CHUNK], options, reward)
+                        for i in range(0, len(worlds), OBSERVE_CHUNK)])
+
+
+def concatenate(parts: Sequence[Realizations]) -> Realizations:
+    """The realizations of several families observed with the same options and reward, in order."""
+    first = parts[0]
+    base = np.cumsum([0] + [p.states.size for p in parts[:-1]])
+    shift = lambda a, b: np.where(a >= 0, a + b, -1)  # noqa: E731
+    return Realizations(sum((p.worlds for p in parts), ()), first.options, first.reward_function,
+                        np.concatenate([p.offsets[:-1] + b for p, b in zip(parts, base)]
+                                       + [[base[-1] + parts[-1].states.size]]),
+                        np.concatenate([p.states for p in parts]),
+                        np.concatenate([shift(p.pose_state, b) for p, b in zip(parts, base)]),
+                        np.concatenate([shift(p.successor_state, b) for p, b in zip(parts, base)]),
+                        np.concatenate([p.weight for p in parts]), np.concatenate([p.reward for p in parts]))
+
+
+def _observe(worlds: tuple, options: SimulatorOptions, reward: RewardFunction) -> Realizations:
     blocks = occupancies(worlds)
     n_worlds = len(worlds)
     readings = sensor_readings(blocks, options.sensor_range)

@@ -36,17 +36,33 @@ def test_optimal_actions_match(sample, ties):
         assert np.array_equal(mask[sample.offsets[w]:sample.offsets[w + 1]], optimal_actions(m, ties=ties))
 
 
-def test_cross_evaluation_matches_direct_solves_on_random_pairs(sample):
+@pytest.mark.parametrize("method", batch.METHODS)
+def test_cross_evaluation_matches_direct_solves_on_random_pairs(sample, method):
     ms = list(sample)
     policies = extended_random_optimal_policies(ms[:12])
     rng = np.random.default_rng(7)
     # also a policy that is random everywhere and one far from every reference
     policies = np.concatenate([policies, np.full((1,) + policies.shape[1:], 1 / 3),
                                np.eye(3)[rng.integers(0, 3, policies.shape[1])][None]])
-    fast = batch.cross_utilities(policies, sample, chunk_worlds=5)
+    fast = batch.cross_utilities(policies, sample, chunk_worlds=5, method=method)
     cols = rng.choice(len(ms), 8, replace=False)
     slow = cross_utilities(policies, [ms[j] for j in cols])
-    assert np.abs(fast[:, cols] - slow).max() < 1e-9
+    # the iterative method guarantees its tolerance; the others are exact
+    assert np.abs(fast[:, cols] - slow).max() < (batch.ITERATIVE_TOLERANCE if method == "iterative" else 1e-9)
+
+
+def test_iterative_evaluation_meets_a_tighter_tolerance(sample):
+    policies = extended_random_optimal_policies(list(sample)[:4])
+    exact = batch.cross_utilities(policies, sample, method="dense")
+    loose = batch.cross_utilities(policies, sample, method="iterative", tolerance=1e-3)
+    tight = batch.cross_utilities(policies, sample, method="iterative", tolerance=1e-10)
+    assert np.abs(loose - exact).max() < 1e-3
+    assert np.abs(tight - exact).max() < 1e-10
+
+
+def test_cross_evaluation_rejects_an_unknown_method(sample):
+    with pytest.raises(ValueError, match="method must be one of"):
+        batch.cross_utilities(np.full((1, 1296, 3), 1 / 3), sample, method="magic")
 
 
 def test_chunking_and_threads_do_not_change_the_numbers(sample):
@@ -63,6 +79,14 @@ def test_generalization_with_symmetry_matches_plain_path_one_block():
     slow = generalization_utilities(realizations)
     assert np.abs(fast - slow).max() < 1e-9
     assert np.array_equal(n_states, realizations.n_states)
+
+
+def test_generalization_sharing_nothing_gives_the_same_numbers():
+    family = parse_family("one-block")
+    shared, n_shared = batch.generalization_utilities(family.worlds, closed_under_symmetry=True)
+    alone, n_alone = batch.generalization_utilities(family.worlds, closed_under_symmetry=True, use_symmetry=False)
+    assert np.abs(shared - alone).max() < 1e-9
+    assert np.array_equal(n_shared, n_alone)
 
 
 def test_generalization_without_symmetry_on_a_random_family():
@@ -85,3 +109,26 @@ def test_subset_keeps_each_members_realization(sample):
 def test_rotated_worlds_share_a_rotation_class():
     ws = [World(((0, 1),)), World(((1, 7),)), World(((0, 6),))]
     assert classes(ws, range(4))[0] == classes(ws, range(4))[1]
+
+
+def test_observing_in_chunks_changes_nothing(monkeypatch):
+    from robo import realization
+    worlds = parse_family("random:4:11:3").worlds
+    whole = observe(worlds)
+    monkeypatch.setattr(realization, "OBSERVE_CHUNK", 4)
+    parts = observe(worlds)
+    for name in ("offsets", "states", "pose_state", "successor_state", "weight", "reward"):
+        assert np.array_equal(getattr(parts, name), getattr(whole, name)), name
+    assert parts.worlds == whole.worlds
+
+
+def test_row_ids_number_the_distinct_rows_in_any_chunking():
+    rng = np.random.default_rng(3)
+    policies = np.eye(3)[rng.integers(0, 3, (9, 50))]
+    policies[2, 7] = [-0.0, 0.5, 0.5]
+    policies[4, 1] = [0.0, 0.5, 0.5]  # the same row: -0.0 equals 0.0
+    rows, ids = batch._row_ids(policies)
+    assert np.array_equal(rows[ids], policies)
+    assert len(rows) == 4
+    again = batch._row_ids(policies, chunk=2)
+    assert np.array_equal(again[0], rows) and np.array_equal(again[1], ids)

@@ -91,3 +91,12 @@ def test_bad_input_gets_one_line_and_status_2(args, message):
     assert len(lines) == 1, p.stderr
     assert lines[0].startswith("robo: error: ") and message in lines[0]
     assert "Traceback" not in p.stderr
+
+
+def test_rank_without_symmetry_gives_the_same_ranking():
+    shared = json.loads(run("rank", "--family", "one-block", "--json").stdout)
+    alone = json.loads(run("rank", "--family", "one-block", "--no-symmetry", "--json").stdout)
+    assert alone["n_worlds"] == len(alone["worlds"]) == 64
+    # same utilities world by world, within round-off
+    u = {tuple(map(tuple, w["blocks"])): w["utility"] for w in shared["worlds"]}
+    assert max(abs(u[tuple(map(tuple, w["blocks"]))] - w["utility"]) for w in alone["worlds"]) < 1e-9
