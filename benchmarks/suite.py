@@ -195,10 +195,12 @@ def value_iteration_table(cfg: Config) -> pd.DataFrame:
     robo_err = float(np.abs(sol.v - v_star).max())
     scale = len(worlds) / W
 
-    def toolbox(run=True):
+    def toolbox(run=True, sweeps=None):
         out = []
-        for P, r in dense:
+        for w, (P, r) in enumerate(dense):
             vi = mdptoolbox.mdp.ValueIteration(P, r.T, GAMMA, epsilon=epsilon, max_iter=100_000)
+            if sweeps is not None:  # the paper's rule instead: exactly robo's number of sweeps
+                vi.max_iter, vi.thresh = int(sweeps[w]), -1.0
             if run:
                 vi.run()
             out.append(vi)
@@ -206,6 +208,7 @@ def value_iteration_table(cfg: Config) -> pd.DataFrame:
 
     with threadpool_limits(1):
         tb = measure(toolbox, cfg.pick(3, 1))
+        tb_same = measure(lambda: toolbox(sweeps=sol.iterations), cfg.pick(3, 1))
         tb_setup = measure(lambda: toolbox(run=False), cfg.pick(3, 1))
         loop = measure(lambda: [value_iteration(mdp, GAMMA, ACCURACY) for mdp in mdps], cfg.pick(3, 1))
     tb_iter = np.array([vi.iter for vi in tb.result])
@@ -223,6 +226,14 @@ def value_iteration_table(cfg: Config) -> pd.DataFrame:
          "max_error_vs_exact": tb_err,
          "stopping_rule": f"span(V_k - V_k-1) < epsilon (1-gamma)/gamma = 1e-6, epsilon = {epsilon:.3g}; "
                           f"max_iter from its own bound ({capped} worlds stopped by it)", "note": note},
+        {"implementation": "pymdptoolbox ValueIteration, per world, run for robo's number of sweeps",
+         "seconds": tb_same.median * scale, "repeats": tb_same.repeats,
+         "sweeps_median": float(np.median([vi.iter for vi in tb_same.result])),
+         "sweeps_max": int(max(vi.iter for vi in tb_same.result)),
+         "max_error_vs_exact": max(float(np.abs(np.array(vi.V) - v_star[s]).max())
+                                   for vi, s in zip(tb_same.result, segments)),
+         "stopping_rule": "its span rule disabled (thresh = -1), max_iter = robo's sweeps of the world",
+         "note": note + ("; " if note else "") + "same sweeps, same values: the like-for-like comparison"},
         {"implementation": "pymdptoolbox ValueIteration, construction only (checks, bound on iterations)",
          "seconds": tb_setup.median * scale, "repeats": tb_setup.repeats, "note": note},
         {"implementation": "robo.mdp.value_iteration, one world at a time", "seconds": loop.median * scale,

@@ -180,7 +180,8 @@ def extend(policy: np.ndarray, realizations: Realizations) -> np.ndarray:
 
 # Pairs are solved in batches of equal k (coarser above 32), so little padding is wasted.
 BUCKETS = tuple(sorted(set(range(33)) | set(range(36, 65, 4)) | set(range(72, 129, 8)) | set(range(144, 4097, 16))))
-BATCH_BYTES = 64 * 2 ** 20
+BATCH_BYTES = 64 * 2 ** 20  # per batch of stacked systems (dense, iterative)
+SMALL_BATCH_BYTES = 8 * 2 ** 20  # per batch of the low-rank k x k systems: stays in cache
 
 
 def _row_ids(policies: np.ndarray, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
@@ -204,12 +205,11 @@ def _row_ids(policies: np.ndarray, chunk: int = 256) -> tuple[np.ndarray, np.nda
 
 def _mode(ids: np.ndarray) -> np.ndarray:
     """The most common value of each column (the smallest among equals), shape ``(n,)``."""
-    srt = np.sort(ids, axis=0)
-    pos = np.arange(ids.shape[0])[:, None]
-    change = np.ones(srt.shape, bool)
-    change[1:] = srt[1:] != srt[:-1]
-    run = pos - np.maximum.accumulate(np.where(change, pos, 0), axis=0)
-    return srt[run.argmax(0), np.arange(ids.shape[1])]
+    n_values = int(ids.max(initial=0)) + 1
+    counts = np.zeros((n_values, ids.shape[1]), np.int32)
+    for value in range(n_values):  # policies hold few distinct rows: count each
+        counts[value] = np.count_nonzero(ids == value, axis=0)
+    return counts.argmax(0)
 
 
 def _world_blocks(realizations: Realizations, worlds, ref: np.ndarray, types: np.ndarray, gamma: float):
@@ -397,11 +397,14 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
     codes = np.concatenate([realizations.local_states(w) for w in chunk])
     world = np.repeat(np.arange(chunk.size), sizes)  # chunk-local world of each state
     local = np.arange(codes.size) - offsets[world]
-    held = ids[:, codes]  # (K, n_chunk): the row each policy holds in each state
+    held = np.take(ids, codes, axis=1)  # (K, n_chunk): the row each policy holds in each state
     ref_id = _mode(held)
     pol_i, g = np.nonzero(held != ref_id[None, :])  # sorted by policy, then state: D in increasing order
-    type_ids, kind = np.unique(held[pol_i, g], return_inverse=True)  # the row types that deviate
+    deviating = held[pol_i, g]
+    present = np.bincount(deviating, minlength=rows.shape[0]) > 0
+    type_ids, kind = np.flatnonzero(present), (np.cumsum(present) - 1)[deviating]  # the row types that deviate
     pm, dr, dv0, c, cr0, base = _world_blocks(realizations, chunk, rows[ref_id], rows[type_ids], gamma)
+    pm *= -gamma  # so that B = I + pm_DD
 
     out = np.repeat(cr0[None, :], K, 0)  # pairs with k = 0
     pair = pol_i * chunk.size + world[g]
@@ -414,26 +417,27 @@ def _cross_chunk(rows, ids, realizations: Realizations, chunk, gamma):
         if pairs.size == 0 or k[pairs[0]] == 0:
             continue
         kmax = int(k[pairs[-1]])
-        step = max(1, BATCH_BYTES // (8 * kmax * kmax))
+        padded = k[pairs[0]] != kmax  # pairs with k < kmax: pad with identity rows and zero weights
+        step = max(1, SMALL_BATCH_BYTES // (8 * kmax * kmax))
+        t = np.arange(kmax)
         for b in range(0, pairs.size, step):
             p = pairs[b:b + step]
-            t = np.arange(kmax)
-            valid = t[None, :] < k[p, None]
-            e = np.where(valid, start[p, None] + t[None, :], start[p, None])  # (P, kmax), padded
-            D, u = g[e], kind[e]
             i, w = np.divmod(p, chunk.size)
-            n = sizes[w][:, None]
-            loc = local[D]
-            drD = np.where(valid, dr[u, D], 0.0)
-            dv0D = np.where(valid, dv0[u, D], 0.0)
-            row = np.where(valid, base[w][:, None] + (u * n + loc) * n, -1)  # padded rows read as zero
-            dm = np.where(row[:, :, None] >= 0, pm[row[:, :, None] + loc[:, None, :]], 0.0)  # (Delta M)_DD
-            y = dv0D + np.einsum("ptu,pu->pt", dm, drD)
-            dm *= -gamma
-            dm[:, t, t] += 1.0  # B = I - gamma (Delta M)_DD
-            x = np.linalg.solve(dm, y[..., None])[..., 0]
-            cD = np.where(valid, c[D], 0.0)
-            out[i, w] = cr0[w] + (cD * drD).sum(1) + gamma * (cD * x).sum(1)
+            e = start[p, None] + t[None, :]  # (P, kmax)
+            if padded:
+                valid = t[None, :] < k[p, None]
+                e = np.where(valid, e, start[p, None])
+            D, u = g[e], kind[e]
+            loc, n = local[D], sizes[w][:, None]
+            drD, dv0D, cD = dr[u, D], dv0[u, D], c[D]
+            B = pm[(base[w][:, None] + (u * n + loc) * n)[:, :, None] + loc[:, None, :]]  # -gamma (Delta M)_DD
+            if padded:
+                B *= valid[:, :, None] & valid[:, None, :]
+                drD, dv0D, cD = drD * valid, dv0D * valid, cD * valid
+            y = dv0D - np.einsum("ptu,pu->pt", B, drD) / gamma
+            B[:, t, t] += 1.0  # B = I - gamma (Delta M)_DD
+            x = np.linalg.solve(B, y[..., None])[..., 0]
+            out[i, w] = cr0[w] + np.einsum("pt,pt->p", cD, drD + gamma * x)
     return out
 
 
