@@ -57,7 +57,16 @@ def main(argv=None) -> int:
         if key.startswith("check-"):
             info[key] = value
     info["load_average_end"] = os.getloadavg()
-    write_atomic(args.out / "machine.json", json.dumps(info, indent=2) + "\n")
+    # runs of some benchmarks only update their entries: each table keeps the record of the run that made it
+    path = args.out / "machine.json"
+    record = json.loads(path.read_text()) if path.exists() else {}
+    runs = record.get("runs", {})
+    runs.update({name: {k: info[k] for k in ("date", "commit", "quick", "load_average_start", "load_average_end")}
+                 | {"seconds": info["seconds"][name]} for name in names})
+    checks = {k: v for k, v in {**record, **info}.items() if k.startswith("check-")}
+    machine = {k: v for k, v in info.items() if k not in ("seconds", "benchmarks", "quick") and not k.startswith("check-")
+               and not k.startswith("load_average") and k not in ("date", "commit")}
+    write_atomic(path, json.dumps({"machine": machine, "runs": runs, **checks}, indent=2) + "\n")
     print(f"\nwrote {', '.join(BENCHMARKS[n][0] + '.csv' for n in names)} and machine.json to {args.out}")
     return 0
 

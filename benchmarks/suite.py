@@ -33,6 +33,14 @@ class Config:
         return quick if self.quick else full
 
     @property
+    def family(self):  # of benchmarks 1, 2 and 4: a smoke run uses the one-block family
+        return self.pick("two-block", "one-block")
+
+    @property
+    def n_blocks(self):
+        return {"one-block": 1, "two-block": 2}[self.family]
+
+    @property
     def cli_repeats(self):  # robo rank --family two-block
         return self.pick(5, 1)
 
@@ -57,8 +65,8 @@ class Config:
         return self.pick((250, 500, 1000), (100,))
 
     @property
-    def memory_slice(self):
-        return self.pick(1000, 20)
+    def memory_slice(self):  # rotation classes: memory hardly depends on it, time does
+        return self.pick(250, 20)
 
 
 def _rotation_classes(worlds, use_symmetry: bool):
@@ -98,8 +106,8 @@ def robo_stages(family: str, use_symmetry: bool, repeats: int) -> dict:
             "U": c.result, "pairs": policies.shape[0] * len(R), "trained": trained}
 
 
-def _cli(use_symmetry: bool, repeats: int) -> tuple[list, dict]:
-    args = robo_command() + ["rank", "--family", "two-block", "--json"] + ([] if use_symmetry else ["--no-symmetry"])
+def _cli(family: str, use_symmetry: bool, repeats: int) -> tuple[list, dict]:
+    args = robo_command() + ["rank", "--family", family, "--json"] + ([] if use_symmetry else ["--no-symmetry"])
     runs = [run_process(args) for _ in range(repeats)]
     return runs, json.loads(runs[-1].stdout)
 
@@ -114,15 +122,15 @@ def experiment(cfg: Config, use_symmetry: bool, shared: dict) -> pd.DataFrame:
     """Benchmarks 1 (``use_symmetry=False``) and 2: the whole two-block experiment."""
     label = "symmetry" if use_symmetry else "no-symmetry"
     repeats = cfg.stage_repeats if use_symmetry else 1
-    cli_runs, cli_json = _cli(use_symmetry, cfg.cli_repeats if use_symmetry else 1)
-    stages = robo_stages("two-block", use_symmetry, repeats)
+    cli_runs, cli_json = _cli(cfg.family, use_symmetry, cfg.cli_repeats if use_symmetry else 1)
+    stages = robo_stages(cfg.family, use_symmetry, repeats)
     shared[label] = stages
-    n_worlds = len(baseline.all_worlds(2))
+    n_worlds = len(baseline.all_worlds(cfg.n_blocks))
     # the baseline cross-evaluates in every world with symmetry (quick runs: a sample), in a sample without
     sample = None if use_symmetry and not cfg.quick else \
         np.sort(np.random.default_rng(4).choice(n_worlds, cfg.baseline_sample_worlds, replace=False))
     with threadpool_limits(1):
-        base = measure(lambda: baseline.run(2, symmetry=use_symmetry, evaluate_worlds=sample), 1).result
+        base = measure(lambda: baseline.run(cfg.n_blocks, symmetry=use_symmetry, evaluate_worlds=sample), 1).result
     bt = dict(base["times"])
     scale = 1.0 if sample is None else n_worlds / sample.size
     bt["cross-evaluation"] *= scale
@@ -134,9 +142,9 @@ def experiment(cfg: Config, use_symmetry: bool, shared: dict) -> pd.DataFrame:
         order = [base["worlds"].index(tuple(sorted(r * 8 + c for r, c in w["blocks"]))) for w in cli_json["worlds"]]
         agree = float(np.abs(robo_u - base["utility"]).max())
         same_ranking = bool(np.all(np.diff(base["utility"][order]) <= 1e-9))
-        check = f"max |u_robo - u_baseline| = {agree:.1e} over all 2016 worlds; same ranking: {same_ranking}"
+        check = f"max |u_robo - u_baseline| = {agree:.1e} over all {n_worlds} worlds; same ranking: {same_ranking}"
     else:  # robo's columns are rotation classes (with symmetry) and its rows the trained worlds, as the baseline's
-        worlds = parse_family("two-block").worlds
+        worlds = parse_family(cfg.family).worlds
         rotation = symmetry.classes(worlds, range(4)) if use_symmetry else np.arange(n_worlds)
         _, rep = np.unique(rotation, return_index=True)
         if not np.array_equal(rep[stages["trained"]], base["trained"]):
@@ -162,7 +170,7 @@ def experiment(cfg: Config, use_symmetry: bool, shared: dict) -> pd.DataFrame:
     total_base = sum(bt.values())
     rows.append({"stage": "total, in process", "robo_s": total_robo, "robo_repeats": repeats,
                  "baseline_s": total_base, "baseline_repeats": 1, "note": extrap and "baseline " + extrap})
-    rows.append({"stage": "robo rank --family two-block" + ("" if use_symmetry else " --no-symmetry") + " --json",
+    rows.append({"stage": f"robo rank --family {cfg.family}" + ("" if use_symmetry else " --no-symmetry") + " --json",
                  "robo_s": float(np.median([r.seconds for r in cli_runs])), "robo_repeats": len(cli_runs),
                  "baseline_s": total_base, "baseline_repeats": 1,
                  "peak_rss_mb": max(r.peak_rss_mb for r in cli_runs),
@@ -263,41 +271,52 @@ def pair_loop(policies, models, pairs) -> np.ndarray:
 
 
 def evaluation_table(cfg: Config, shared: dict) -> pd.DataFrame:
-    """Benchmark 4: robo's batched exact evaluation (every method) against the plain per-pair loop."""
+    """Benchmark 4: robo's batched exact evaluation against the plain per-pair loop, on the same pairs.
+
+    Every method runs on the symmetric experiment's 278 policies in a random sample of its
+    rotation classes; the default method also on the whole symmetric and no-symmetry sets.
+    """
+    if "symmetry" not in shared:
+        shared["symmetry"] = robo_stages(cfg.family, True, cfg.stage_repeats)
+    if "no-symmetry" not in shared:
+        shared["no-symmetry"] = robo_stages(cfg.family, False, 1)
+    sym = shared["symmetry"]
+    sample = np.sort(np.random.default_rng(5).choice(len(sym["realizations"]), cfg.pick(64, 8), replace=False))
+    sets = [("sample", sym["policies"], sym["realizations"].subset(sample), None, None),
+            ("symmetry", sym["policies"], sym["realizations"], sym, "2"),
+            ("no-symmetry", shared["no-symmetry"]["policies"], shared["no-symmetry"]["realizations"],
+             shared["no-symmetry"], "1")]
     rows = []
-    for label, use_symmetry in (("symmetry", True), ("no-symmetry", False)):
-        if label not in shared:
-            shared[label] = robo_stages("two-block", use_symmetry, cfg.stage_repeats if use_symmetry else 1)
-        st = shared[label]
-        policies, R, U = st["policies"], st["realizations"], st["U"]
-        K, W = U.shape
-        name = f"{K} policies x {W} worlds" + (" (rotation classes)" if use_symmetry else "")
-        rng = np.random.default_rng(11)
-        pairs = np.stack([rng.integers(0, K, cfg.loop_pairs), rng.integers(0, W, cfg.loop_pairs)], 1)
+    for label, policies, R, stages, bench in sets:
+        K, W = policies.shape[0], len(R)
+        name = {"sample": f"{K} policies x {W} sampled rotation classes",
+                "symmetry": f"{K} policies x {W} rotation classes (benchmark 2)",
+                "no-symmetry": f"{K} policies x {W} worlds (benchmark 1)"}[label]
+        if label == "sample":
+            pairs = np.stack(np.meshgrid(np.arange(K), np.arange(W), indexing="ij"), -1).reshape(-1, 2)
+        else:
+            rng = np.random.default_rng(11)
+            pairs = np.stack([rng.integers(0, K, cfg.loop_pairs), rng.integers(0, W, cfg.loop_pairs)], 1)
         models = _dense_models(R)
         with threadpool_limits(1):
             loop = measure(lambda: pair_loop(policies, models, pairs), cfg.pick(3, 1))
-        loop_total = loop.median * K * W / len(pairs)
         rows.append({"pairs_set": name, "method": "plain loop of numpy.linalg.solve, one pair at a time",
-                     "pairs": K * W, "seconds": loop_total, "repeats": loop.repeats,
-                     "note": f"extrapolated from {len(pairs)} random pairs"})
-        methods = ["low-rank"] + (["dense", "sparse", "iterative"] if use_symmetry else [])
-        for method in methods:
-            if method == "low-rank":
-                t = st["cross-evaluation"]
-                note = "same measurement as benchmark " + ("2" if use_symmetry else "1")
+                     "pairs": K * W, "seconds": loop.median * K * W / len(pairs), "repeats": loop.repeats,
+                     "note": "" if len(pairs) == K * W else f"extrapolated from {len(pairs)} random pairs"})
+        for method in batch.METHODS if label == "sample" else ("low-rank",):
+            if stages is not None:
+                t, note = stages["cross-evaluation"], f"same measurement as benchmark {bench}"
             else:
                 t = measure(lambda: batch.cross_utilities(policies, R, method=method),
-                            cfg.pick(3 if method == "dense" else 1, 1))
-                note = ""
+                            cfg.pick(1 if method == "iterative" else 3, 1))
+                note = "error bound 1e-6 (McQueen)" if method == "iterative" else ""
             err = float(np.abs(t.result[pairs[:, 0], pairs[:, 1]] - loop.result).max())
             rows.append({"pairs_set": name, "method": f"robo.batch.cross_utilities(method={method!r})",
                          "pairs": K * W, "seconds": t.median, "repeats": t.repeats,
                          "max_difference_vs_loop": err, "note": note})
     table = pd.DataFrame(rows)
     table["pairs_per_s"] = table["pairs"] / table["seconds"]
-    loop_s = table.groupby("pairs_set")["seconds"].transform("first")
-    table["speedup_vs_loop"] = loop_s / table["seconds"]
+    table["speedup_vs_loop"] = table.groupby("pairs_set", sort=False)["seconds"].transform("first") / table["seconds"]
     return table
 
 
@@ -308,7 +327,7 @@ def scaling_table(cfg: Config, shared: dict) -> pd.DataFrame:
         cases.append((f"random:3:{size}:0", f"three-block (random {size})", True))
     rows = []
     for family, label, use_symmetry in cases:
-        if family == "two-block" and "symmetry" in shared:
+        if family == cfg.family and "symmetry" in shared:
             st = shared["symmetry"]
         else:
             st = robo_stages(family, use_symmetry, cfg.stage_repeats if len(parse_family(family)) < 500 else 1)
