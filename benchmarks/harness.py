@@ -53,20 +53,30 @@ class ProcessRun:
     stdout: str
 
 
+# A small launcher runs each measured command and reports the time and peak RSS of its child.
+# (On Linux a child's ru_maxrss counts its parent's RSS at fork, so the benchmark process, which
+# holds large arrays, must not fork the measured command itself.)
+_LAUNCHER = """
+import json, resource, subprocess, sys, time
+t = time.perf_counter()
+code = subprocess.run(sys.argv[2:]).returncode
+seconds = time.perf_counter() - t
+with open(sys.argv[1], "w") as f:
+    json.dump({"seconds": seconds, "code": code, "kb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}, f)
+"""
+
+
 def run_process(args: list[str]) -> ProcessRun:
     """Run a command to completion: its wall time (process start included) and its peak RSS."""
-    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
-        t = time.perf_counter()
-        proc = subprocess.Popen(args, stdout=out, stderr=err, text=True, cwd=ROOT)
-        _, status, usage = os.wait4(proc.pid, 0)  # reap it ourselves, to read its own rusage
-        seconds = time.perf_counter() - t
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        out.seek(0)
-        err.seek(0)
-        stdout, stderr = out.read(), err.read()
-    if proc.returncode != 0:
+    with tempfile.TemporaryDirectory() as tmp:
+        stats, out, err = (Path(tmp) / name for name in ("stats.json", "out", "err"))
+        with open(out, "w") as o, open(err, "w") as e:
+            subprocess.run([sys.executable, "-c", _LAUNCHER, str(stats)] + args, stdout=o, stderr=e, cwd=ROOT, check=False)
+        result = json.loads(stats.read_text())
+        stdout, stderr = out.read_text(), err.read_text()
+    if result["code"] != 0:
         raise RuntimeError(f"{' '.join(args)} failed: {stderr.strip()[-500:]}")
-    return ProcessRun(seconds, usage.ru_maxrss / 1024, stdout)
+    return ProcessRun(result["seconds"], result["kb"] / 1024, stdout)
 
 
 def run_python(code: str) -> ProcessRun:
@@ -102,6 +112,7 @@ def write_atomic(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
         f.write(text)
+    os.chmod(tmp, 0o644)
     os.replace(tmp, path)
 
 

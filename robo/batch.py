@@ -276,6 +276,7 @@ class _PoseModel:
 
 
 METHODS = ("low-rank", "dense", "sparse", "iterative")
+CHUNK_ELEMENTS = 2 ** 23  # bound on K x (states of a chunk's worlds): bounds the temporaries per thread
 ITERATIVE_TOLERANCE = 1e-6
 
 
@@ -285,8 +286,8 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     """``U[i, j] = V_j(policies[i])`` for policies ``(K, |S|, A)`` on the state action space.
 
     ``worlds`` picks the members to evaluate in (default all); the result has
-    shape ``(K, len(worlds))``. Chunks of ``chunk_worlds`` worlds run on
-    ``workers`` threads (default: one per core). ``method`` says how each
+    shape ``(K, len(worlds))``. Chunks of at most ``chunk_worlds`` worlds (fewer
+    when K is large, to bound memory) run on ``workers`` threads (default: one per core). ``method`` says how each
     pair's ``(I - gamma P_pi) v = r_pi`` is solved; all but the last are exact:
 
     - ``"low-rank"`` (default): k x k Woodbury updates against a reference
@@ -307,6 +308,9 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     policies = np.asarray(policies, float)
     worlds = np.arange(len(realizations)) if worlds is None else np.asarray(worlds, np.int64)
     rows, ids = _row_ids(policies)
+    # a chunk's working set grows with K x its states: fewer worlds per chunk for many policies
+    per_world = max(1, policies.shape[0] * int(realizations.n_states.max(initial=1)))
+    chunk_worlds = max(1, min(chunk_worlds, CHUNK_ELEMENTS // per_world))
     chunks = [worlds[i:i + chunk_worlds] for i in range(0, worlds.size, chunk_worlds)]
     solve = {"low-rank": _cross_chunk, "dense": _dense_chunk, "sparse": _sparse_chunk,
              "iterative": lambda *args: _iterative_chunk(*args, tolerance)}[method]
