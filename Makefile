@@ -1,10 +1,10 @@
-# The two commands of the README: `make test` and `make book`.
+# The commands of the README: `make test`, `make book` and `make benchmark`.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: test book browser-test clean
+.PHONY: test book browser-test benchmark clean
 
 $(STAMP): requirements.txt pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -23,6 +23,10 @@ book: $(STAMP)
 # The browser test against the book `make book` built (it also runs on a small book inside `make test`).
 browser-test: $(STAMP)
 	ROBO_BOOK_HTML=_build/html $(BIN)/python -m pytest tests/test_browser.py
+
+# Side-by-side timings (not part of the tests): about half an hour on 2 cores; tables to benchmarks/results/.
+benchmark: $(STAMP)
+	$(BIN)/python -m benchmarks $(BENCHMARK_ARGS)
 
 clean:
 	rm -rf $(VENV) _build .pytest_cache .hypothesis

@@ -100,6 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("rank", help="rank every world of a family by how well it generalizes over it")
     p.add_argument("--family", type=_family, required=True, help=FAMILY_HELP)
+    p.add_argument("--no-symmetry", dest="use_symmetry", action="store_false",
+                   help="share nothing between rotated or mirrored worlds: same numbers, far slower")
     _common(p)
     run = p.add_argument_group(
         "resumable chunks on Dask", f"Families of more than {DASK_WORLDS:,} worlds (three-block) run in chunks kept "
@@ -205,7 +207,7 @@ def _engine(args):
 def cmd_rank(args) -> dict:
     from .experiments import rank
     engine = _engine(args)
-    table = rank(args.family, **_settings(args), engine=engine)
+    table = rank(args.family, **_settings(args), engine=engine, use_symmetry=args.use_symmetry)
     if engine is not None and engine.progress:
         c = table.attrs["cost"]
         done = f"{c.computed} computed on {c.scheduler}" if c.computed else "nothing to compute"

@@ -42,17 +42,18 @@ def generalize(world: World, family: Family, options: SimulatorOptions = DEFAULT
 
 
 def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
-         ties: str = "exact", gamma: float = GAMMA, engine=None) -> pd.DataFrame:
+         ties: str = "exact", gamma: float = GAMMA, engine=None, use_symmetry: bool = True) -> pd.DataFrame:
     """Every world of ``family``, the one that generalizes best first (Sect. 8).
 
     Columns: ``world`` (index in the family), ``blocks``, ``n_states``, ``utility``.
     With ``engine`` (a :class:`robo.distributed.Engine`) the work runs in
     resumable chunks on Dask, with the same numbers, and ``table.attrs["cost"]``
     holds the run's :class:`robo.distributed.Cost`; without, in this process.
+    ``use_symmetry=False`` computes every world and pair on its own (same numbers, in this process).
     """
-    if engine is None:
+    if engine is None or not use_symmetry:
         u, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
-                                                     family.closed_under_symmetry)
+                                                     family.closed_under_symmetry, use_symmetry=use_symmetry)
     else:
         from . import distributed
         res = distributed.generalization_utilities(family.worlds, options, reward, gamma, ties,
@@ -86,7 +87,7 @@ def transfer(sources: Sequence[World], family: Family, options: SimulatorOptions
 
 def best_by_blocks(family: Family, table: pd.DataFrame, sources: Sequence[str] = ("one-block", "two-block"),
                    options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
-                   ties: str = "exact", gamma: float = GAMMA, engine=None) -> pd.DataFrame:
+                   ties: str = "exact", gamma: float = GAMMA, engine=None, use_symmetry: bool = True) -> pd.DataFrame:
     """The best world of each family in ``sources`` and of ``family`` itself, all evaluated over ``family``.
 
     ``table`` is :func:`rank` of ``family``; each source family is ranked over
