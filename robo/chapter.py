@@ -77,6 +77,8 @@ class Chapter:
         """Glue ``value`` under ``name`` for ``{glue:text}`` and record it as a result."""
         from IPython.display import Markdown
         from myst_nb import glue
+        if name in self.results:
+            raise ValueError(f"chapter {self.stem}: {name!r} is glued twice")
         value = _plain(value)
         self.results[name] = value
         # text is glued as Markdown (use {glue:md}); numbers as themselves (use {glue:text}`name:.3f`)

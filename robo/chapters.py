@@ -58,6 +58,14 @@ def _choice(allowed):
     return convert
 
 
+def _boolean(value):
+    if isinstance(value, str) and value in ("True", "False"):
+        return value == "True"
+    if not isinstance(value, bool):
+        raise ValueError(f"must be True or False, got {value!r}")
+    return value
+
+
 def _cells(value):
     if not isinstance(value, str):
         raise ValueError(f"must be cells written 'ROW,COL ROW,COL ...' (0..{SIZE - 1}), got {value!r}")
@@ -233,6 +241,9 @@ CHAPTERS = (
                 SETTINGS + _pick("b1", "b2", "b3") + (
         Parameter("distance", "l1", _choice(("l1", "linf", "l2")), "distance between readings"),
         Parameter("k", 1, _integer(1), "nearest known states whose rows are averaged"),
+    )),
+    ChapterSpec("performance", "Performance", (
+        Parameter("live", True, _boolean, "time the two-block experiment while the page is built"),
     )),
     ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (
         GAMMA,

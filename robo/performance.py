@@ -48,3 +48,22 @@ def plot_scaling(table: pd.DataFrame, ax=None):
     ax.legend(title="stage", fontsize=8)
     ax.grid(True, which="major", alpha=0.3)
     return ax
+
+
+def median_deviations(family) -> float:
+    """The median k over the (policy, world) pairs of ``family``'s experiment: the size of the low-rank systems.
+
+    k is the number of a world's states where a trained policy's row differs
+    from the world's reference row (see :mod:`robo.batch`).
+    """
+    import numpy as np
+    from . import batch
+    from .realization import observe
+    p = batch.plan(family.worlds, family.closed_under_symmetry)
+    realizations = observe([family.worlds[i] for i in p.evaluated])
+    rows, ids = batch.distinct_rows(batch.train(realizations.subset(p.trained)))
+    counts = []
+    for w in range(len(realizations)):
+        held = ids[:, realizations.local_states(w)]
+        counts.append((held != batch._mode(held, rows.shape[0])[None, :]).sum(1))
+    return float(np.median(np.concatenate(counts)))

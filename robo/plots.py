@@ -71,8 +71,11 @@ def checkerboard(values: np.ndarray, ax=None, title: str | None = None, label: s
     return ax
 
 
-def blocks_curve(table, ax=None, band: str = "ci95"):
-    """Mean utility against the number of blocks: every run faint, the mean with its 95% band (Fig. 4).
+BAND = 0.95  # the confidence level of blocks_curve's band
+
+
+def blocks_curve(table, ax=None):
+    """Mean utility against the number of blocks: every run faint, the mean with its confidence band (Fig. 4).
 
     ``table`` has columns ``run``, ``n_blocks`` and ``utility`` (one row per run and count).
     """
@@ -81,9 +84,9 @@ def blocks_curve(table, ax=None, band: str = "ci95"):
         ax.plot(run.n_blocks, run.utility, color="0.7", lw=0.6, alpha=0.6)
     stats = table.groupby("n_blocks").utility.agg(["mean", "sem", "count"])
     from scipy.stats import t
-    half = stats["sem"] * t.ppf(0.975, stats["count"] - 1)
+    half = stats["sem"] * t.ppf(0.5 + BAND / 2, stats["count"] - 1)
     ax.fill_between(stats.index, stats["mean"] - half, stats["mean"] + half, color="#3b6ea5", alpha=0.3,
-                    label="95% confidence band")
+                    label=f"{BAND:.0%} confidence band")
     ax.plot(stats.index, stats["mean"], color="#3b6ea5", marker="o", label="mean over runs")
     ax.set_xlabel("blocks in the training world")
     ax.set_ylabel("utility over the family")

@@ -18,6 +18,7 @@ from . import paths
 
 STATUSES = ("exact", "close", "differs", "not-reproducible")
 FIG1_READING = (4, 2, 5, 0)  # the example reading of Fig. 1's caption
+SECT_9_1 = {"max_blocks": 10, "worlds_per_count": 10}  # the setup of Sect. 9.1: one to ten blocks, ten worlds each
 
 
 @dataclass(frozen=True)
