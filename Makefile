@@ -25,7 +25,9 @@ browser-test: $(STAMP)
 	ROBO_BOOK_HTML=_build/html $(BIN)/python -m pytest tests/test_browser.py
 
 # Side-by-side timings (not part of the tests): about half an hour on 2 cores; tables to benchmarks/results/.
+# Their reference solver (pymdptoolbox) is pinned in requirements-benchmark.txt, which the tests never need.
 benchmark: $(STAMP)
+	$(BIN)/python -m pip install --quiet -r requirements-benchmark.txt
 	$(BIN)/python -m benchmarks $(BENCHMARK_ARGS)
 
 clean:

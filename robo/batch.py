@@ -20,7 +20,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 from threadpoolctl import threadpool_limits
 
-from .mdp import ACCURACY, GAMMA, check_gamma
+from .mdp import ACCURACY, GAMMA, check_choice, check_gamma, sweep_bound
 from .policies import EXACT_TOLERANCE, TIES
 from . import symmetry
 from .blockworld import SimulatorOptions
@@ -88,13 +88,18 @@ class FamilySolution:
 
 
 def value_iteration(m: UnionMDP, gamma: float = GAMMA, accuracy: float = ACCURACY,
-                    max_iterations: int = 100_000) -> FamilySolution:
+                    max_iterations: int | None = None) -> FamilySolution:
     """:func:`robo.mdp.value_iteration` on each member, all in one sweep loop.
 
     A member stops (its values freeze) at the first sweep that changes them
     by less than ``accuracy``, exactly as it would on its own.
+    ``max_iterations`` defaults to :func:`robo.mdp.sweep_bound`.
     """
     gamma = check_gamma(gamma)
+    if not accuracy > 0:
+        raise ValueError(f"accuracy must be positive, got {accuracy!r}")
+    if max_iterations is None:
+        max_iterations = sweep_bound(gamma, accuracy, float(np.abs(m.r).max(initial=0.0)))
     n_worlds = m.offsets.size - 1
     v = np.zeros(m.n_states)
     iterations = np.zeros(n_worlds, np.int64)
@@ -140,15 +145,13 @@ def _world_of(m: UnionMDP) -> np.ndarray:
 
 def optimal_actions(m: UnionMDP, gamma: float = GAMMA, ties: str = "exact", tolerance: float | None = None):
     """:func:`robo.policies.optimal_actions` of every member, as a mask ``(N, A)``."""
-    if ties == "exact":
+    if check_choice("ties", ties, TIES) == "exact":
         v, q = optimal_values(m, gamma)
         scale = np.maximum.reduceat(np.abs(v), m.offsets[:-1]).clip(1.0)[_world_of(m)]
         tol = (EXACT_TOLERANCE if tolerance is None else tolerance) * scale
-    elif ties == "value-iteration":
+    else:
         q = value_iteration(m, gamma).q
         tol = ACCURACY if tolerance is None else tolerance
-    else:
-        raise ValueError(f"ties must be one of {TIES}, got {ties!r}")
     return (q >= q.max(0) - tol).T
 
 
@@ -346,8 +349,7 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
       once every utility is within ``tolerance`` of its exact value.
     """
     gamma = check_gamma(gamma)
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    check_choice("method", method, METHODS)
     if not tolerance > 0:
         raise ValueError(f"tolerance must be positive, got {tolerance!r}")
     policies = np.asarray(policies, float)
@@ -427,7 +429,9 @@ def _iterative_chunk(rows, ids, realizations: Realizations, chunk, gamma, tolera
         pi = np.ascontiguousarray(rows[held[b:b + step]].transpose(2, 1, 0))  # (A, N, K)
         r_pi = np.einsum("ank,an->nk", pi, m.r)
         v = np.zeros_like(r_pi)
-        for _ in range(100_000):
+        # after sweep k the bound is at most factor * gamma^k * max|r_pi|: below tolerance in time
+        sweeps = sweep_bound(gamma, tolerance / max(factor, 1.0), float(np.abs(r_pi).max(initial=0.0)))
+        for _ in range(sweeps):
             new = r_pi + gamma * np.einsum("ank,ank->nk", pi, (m.P @ v).reshape(pi.shape))
             d = new - v
             hi, lo = np.maximum.reduceat(d, starts, 0), np.minimum.reduceat(d, starts, 0)  # (chunk, K)

@@ -18,12 +18,13 @@ occupancy array ``blocks[w, row, col]`` (bool, shape ``(W, 8, 8)``).
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Iterable
 
 import numpy as np
 
-from .mdp import StateActionSpace
+from .mdp import StateActionSpace, check_choice, is_integer
 
 SIZE = 8
 N_CELLS = SIZE * SIZE
@@ -41,11 +42,6 @@ LATERAL = ("turn", "sidestep")
 BUMP = ("turn", "stay")
 STATES = ("reachable", "all")
 ESTIMATE = ("reachable", "all", "stationary")
-
-
-def _check_choice(name: str, value, allowed) -> None:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -74,9 +70,12 @@ class SimulatorOptions:
     sensor_range
         How many cells a sensor sees. Default 5, as in the paper.
 
-    The defaults are the only combination that reproduces the empty-world
-    utilities 19.264 and -4.473 together with Sect. 9.2 (see
-    :mod:`robo.interpretations`).
+    The defaults reproduce the empty-world utilities 19.264 and -4.473 and
+    the numbers of Sects. 9.2 and 9.3. They are not the only combination
+    that does: the others that match all ten numbers differ from them only
+    in readings that give identical numbers here (``estimate="all"``, which
+    coincides with ``"reachable"`` under the other defaults, and the tie
+    test); :mod:`robo.interpretations` scores every combination.
     """
 
     lateral: str = "turn"
@@ -86,25 +85,23 @@ class SimulatorOptions:
     sensor_range: int = 5
 
     def __post_init__(self):
-        _check_choice("lateral", self.lateral, LATERAL)
-        _check_choice("bump", self.bump, BUMP)
-        _check_choice("states", self.states, STATES)
-        _check_choice("estimate", self.estimate, ESTIMATE)
-        if isinstance(self.sensor_range, bool) or not isinstance(self.sensor_range, (int, np.integer)) \
-                or not 1 <= self.sensor_range <= SIZE:
+        check_choice("lateral", self.lateral, LATERAL)
+        check_choice("bump", self.bump, BUMP)
+        check_choice("states", self.states, STATES)
+        check_choice("estimate", self.estimate, ESTIMATE)
+        if not is_integer(self.sensor_range) or not 1 <= self.sensor_range <= SIZE:
             raise ValueError(f"sensor_range must be an integer from 1 to {SIZE}, got {self.sensor_range!r}")
 
 
+_CELL = re.compile(r"(-?[0-9]+),(-?[0-9]+)")  # ASCII digits only; a sign is caught as outside the interior
+
+
 def parse_cell(text: str) -> tuple[int, int]:
-    """``"ROW,COL"`` -> ``(row, col)``; both 0..7."""
-    parts = text.split(",")
-    try:
-        row, col = (int(p) for p in parts)
-        if len(parts) != 2:
-            raise ValueError
-    except ValueError:
-        raise ValueError(f"malformed cell {text!r}: write ROW,COL with integers 0..{SIZE - 1}") from None
-    return row, col
+    """``"ROW,COL"`` -> ``(row, col)``; both 0..7, written in ASCII digits with no spaces."""
+    m = _CELL.fullmatch(text) if isinstance(text, str) else None
+    if m is None:
+        raise ValueError(f"malformed cell {text!r}: write ROW,COL with integers 0..{SIZE - 1}")
+    return int(m.group(1)), int(m.group(2))
 
 
 @dataclass(frozen=True)
@@ -114,12 +111,14 @@ class World:
     blocks: tuple[tuple[int, int], ...] = field(default=())
 
     def __post_init__(self):
+        if isinstance(self.blocks, (str, bytes)) or not hasattr(self.blocks, "__iter__"):
+            raise ValueError(f"blocks must be a sequence of (row, col) cells, got {self.blocks!r}")
         cells = []
         for cell in self.blocks:
-            try:
-                row, col = (int(x) for x in cell)
-            except (TypeError, ValueError):
-                raise ValueError(f"a cell is a pair (row, col), got {cell!r}") from None
+            pair = tuple(cell) if isinstance(cell, (tuple, list, np.ndarray)) else ()
+            if len(pair) != 2 or not all(is_integer(x) for x in pair):
+                raise ValueError(f"a cell is a pair (row, col) of integers, got {cell!r}")
+            row, col = int(pair[0]), int(pair[1])
             if not (0 <= row < SIZE and 0 <= col < SIZE):
                 raise ValueError(f"cell {row},{col} is outside the interior: rows and columns are 0..{SIZE - 1}")
             cells.append((row, col))

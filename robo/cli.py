@@ -34,9 +34,16 @@ def _gamma(text: str) -> float:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+def _integer(text: str) -> int:
+    """An integer written in ASCII digits, optionally negative; else ``ValueError``."""
+    if not re.fullmatch(r"-?[0-9]+", text):
+        raise ValueError(f"not an integer: {text!r}")
+    return int(text)
+
+
 def _sensor_range(text: str) -> int:
     try:
-        return SimulatorOptions(sensor_range=int(text)).sensor_range
+        return SimulatorOptions(sensor_range=_integer(text)).sensor_range
     except ValueError:
         raise argparse.ArgumentTypeError(f"sensor range must be an integer from 1 to 8, got {text!r}") from None
 
@@ -64,7 +71,7 @@ def _family(text: str):
 
 def _positive(text: str) -> int:
     try:
-        value = int(text)
+        value = _integer(text)
         if value < 1:
             raise ValueError
     except ValueError:
@@ -144,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _natural(name: str, least: int):
     def parse(text: str) -> int:
         try:
-            value = int(text)
+            value = _integer(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be an integer >= {least}, got {text!r}") from None
         if value < least:
@@ -209,7 +216,7 @@ def cmd_rank(args) -> dict:
     engine = _engine(args)
     table = rank(args.family, **_settings(args), engine=engine, use_symmetry=args.use_symmetry)
     if engine is not None and engine.progress:
-        c = table.attrs["cost"]
+        c = table.attrs["cost"]  # a run in chunks always reports its cost, with or without symmetry
         done = f"{c.computed} computed on {c.scheduler}" if c.computed else "nothing to compute"
         print(f"robo: a run of {c.chunks} chunks: {c.reused} found on disk, {done}, in {c.wall_seconds:.1f} s; "
               f"kept in {c.run_dir}", file=sys.stderr)
@@ -237,15 +244,13 @@ def cmd_reproduce(args):
 
 
 def cmd_recover(args) -> dict:
-    from .recover import save, search
+    from .recover import check_output, save, search
     if args.max_blocks > args.anneal_blocks:
         raise UsageError(f"--max-blocks ({args.max_blocks}) must not exceed --anneal-blocks ({args.anneal_blocks})")
     if args.anneal_blocks > 63:
         raise UsageError(f"--anneal-blocks must be at most 63, got {args.anneal_blocks}")
     if args.output is not None:
-        folder = os.path.dirname(os.path.abspath(args.output))
-        if not os.path.isdir(folder):
-            raise UsageError(f"cannot write {args.output}: no folder {folder}")
+        check_output(args.output)  # before the search, not after it
     evaluations = 20_000 if args.budget_evaluations is None and args.budget_seconds is None else args.budget_evaluations
     record = search(args.figure, seed=args.seed, max_blocks=args.max_blocks, anneal_blocks=args.anneal_blocks,
                     budget_evaluations=evaluations, budget_seconds=args.budget_seconds,
@@ -273,12 +278,12 @@ def main(argv=None) -> int:
     try:
         args, extra = build_parser().parse_known_args(argv)
         if extra:  # argparse takes "-1,0" for an option; say what is wrong with it
-            if hasattr(args, "cells") and re.fullmatch(r"-\d+,-?\d+", extra[0]):
+            if hasattr(args, "cells") and re.fullmatch(r"-[0-9]+,-?[0-9]+", extra[0]):
                 World.parse(extra[:1])
             raise UsageError(f"unrecognized arguments: {' '.join(extra)}")
         out, text = COMMANDS[args.command](args)
-    except (UsageError, ValueError) as e:
-        print(f"robo: error: {e}", file=sys.stderr)
+    except (UsageError, ValueError, RuntimeError) as e:  # RuntimeError: a solver that did not converge
+        print("robo: error: " + " ".join(str(e).split()), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("robo: interrupted (a chunked run keeps its finished chunks: run the same command to resume)",

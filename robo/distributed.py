@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import errno
 import fcntl
 import hashlib
 import json
@@ -47,6 +48,7 @@ import logging
 import os
 import re
 import sys
+import tempfile
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -59,7 +61,7 @@ import scipy
 
 from . import __version__, batch
 from .blockworld import SimulatorOptions, World
-from .mdp import GAMMA, check_gamma
+from .mdp import GAMMA, check_choice, check_gamma, is_integer
 from .policies import TIES
 from .realization import observe
 from .rewards import RewardFunction
@@ -99,7 +101,7 @@ class Engine:
         for name, value in (("workers", self.workers), ("chunk_worlds", self.chunk_worlds)):
             if value is None and name == "workers":
                 continue
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            if not is_integer(value) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
 
 
@@ -180,18 +182,21 @@ def evaluate_chunk(rows: np.ndarray, ids: np.ndarray, worlds: Sequence[World], o
 
 def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOptions(),
                              reward: RewardFunction = RewardFunction(), gamma: float = GAMMA, ties: str = "exact",
-                             closed_under_symmetry: bool = False, engine: Engine = Engine()) -> Result:
+                             closed_under_symmetry: bool = False, engine: Engine = Engine(),
+                             use_symmetry: bool = True) -> Result:
     """:func:`robo.batch.generalization_utilities` in resumable chunks: the same numbers, bit for bit.
 
     The policies are trained here, once per run (kept in the run directory);
-    the cross-evaluation runs in chunks on ``engine``.
+    the cross-evaluation runs in chunks on ``engine``. ``use_symmetry=False``
+    shares nothing between rotated or mirrored worlds, as in :func:`robo.batch.plan`.
     """
     worlds = list(worlds)
     gamma = check_gamma(gamma)
-    if ties not in TIES:
-        raise ValueError(f"ties must be one of {TIES}, got {ties!r}")
-    p = batch.plan(worlds, closed_under_symmetry)
+    check_choice("ties", ties, TIES)
+    p = batch.plan(worlds, closed_under_symmetry, use_symmetry)
     settings = {"kind": "generalization", "ties": ties, "closed_under_symmetry": bool(closed_under_symmetry)}
+    if not use_symmetry:  # only then, so that the runs kept with symmetry keep their key
+        settings["use_symmetry"] = False
 
     def policies():
         return batch.train(observe([worlds[p.evaluated[i]] for i in p.trained], options, reward), gamma, ties)
@@ -248,11 +253,31 @@ def _write_atomic(path: Path, write) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def check_run_dir(run_dir: Path) -> None:
+    """``ValueError`` unless ``run_dir`` is a directory, or can be made one, that this process can write in.
+
+    Probed with a directory made and removed in the nearest folder that exists, so nothing is left behind.
+    """
+    where = Path(os.path.abspath(run_dir))
+    while not where.exists() and where != where.parent:
+        where = where.parent
+    try:
+        if not where.is_dir():
+            raise NotADirectoryError(errno.ENOTDIR, f"{where} is not a directory")
+        os.rmdir(tempfile.mkdtemp(dir=where, prefix=".robo-probe-"))
+    except OSError as e:
+        raise ValueError(f"cannot use run dir {run_dir}: {e.strerror or e}") from None
+
+
 @contextmanager
 def _locked(run_dir: Path):
     """Hold the run directory for this process; a second run of it at the same time is refused."""
-    run_dir.mkdir(parents=True, exist_ok=True)
-    with open(run_dir / "run.lock", "w") as lock:
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        lock = open(run_dir / "run.lock", "w")
+    except OSError as e:
+        raise ValueError(f"cannot use run dir {run_dir}: {e.strerror or e}") from None
+    with lock:
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -311,6 +336,7 @@ def _run(settings, policies, n_policies, evaluated, weight, options, reward, gam
     size = engine.chunk_worlds
     bounds = [(lo, min(lo + size, len(evaluated))) for lo in range(0, len(evaluated), size)]
     manifest = {"settings": settings, "chunks": len(bounds), "policies": n_policies}
+    check_run_dir(run_dir)
     # connect first, so that a scheduler that cannot be reached leaves nothing behind; not at all when done
     done = _manifest_matches(run_dir, manifest) and all(_chunk_path(run_dir, i).exists() for i in range(len(bounds)))
     with _scheduler(None if done else engine) as (client, where, threads), _locked(run_dir):

@@ -25,10 +25,14 @@ DEFAULT_REWARD = RewardFunction()
 
 def world_summary(world: World, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
                   ties: str = "exact", gamma: float = GAMMA) -> dict:
-    """|S_E| and the utilities of the optimal, random and random optimal policies in ``world``."""
+    """|S_E| and the utilities of the optimal, random and random optimal policies in ``world``.
+
+    Each utility is an exact policy evaluation; "optimal" is that of a deterministic optimal policy
+    (:func:`robo.policies.optimal_policy`), so it equals "random_optimal" up to round-off.
+    """
     m = realize(world, options, reward)
     return {"n_states": m.n_states,
-            "optimal": value_iteration(m, gamma).utility,
+            "optimal": utility(m, optimal_policy(m, gamma, ties=ties), gamma),
             "random": utility(m, random_policy(m.n_states), gamma),
             "random_optimal": utility(m, random_optimal_policy(m, gamma, ties=ties), gamma)}
 
@@ -49,15 +53,15 @@ def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: Re
     With ``engine`` (a :class:`robo.distributed.Engine`) the work runs in
     resumable chunks on Dask, with the same numbers, and ``table.attrs["cost"]``
     holds the run's :class:`robo.distributed.Cost`; without, in this process.
-    ``use_symmetry=False`` computes every world and pair on its own (same numbers, in this process).
+    ``use_symmetry=False`` computes every world and pair on its own (same numbers, far slower).
     """
-    if engine is None or not use_symmetry:
+    if engine is None:
         u, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
                                                      family.closed_under_symmetry, use_symmetry=use_symmetry)
     else:
         from . import distributed
         res = distributed.generalization_utilities(family.worlds, options, reward, gamma, ties,
-                                                   family.closed_under_symmetry, engine)
+                                                   family.closed_under_symmetry, engine, use_symmetry)
         table = _table(family.worlds, res.n_states, res.utility)
         table.attrs["cost"] = res.cost
         return table
@@ -87,7 +91,7 @@ def transfer(sources: Sequence[World], family: Family, options: SimulatorOptions
 
 def best_by_blocks(family: Family, table: pd.DataFrame, sources: Sequence[str] = ("one-block", "two-block"),
                    options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
-                   ties: str = "exact", gamma: float = GAMMA, engine=None, use_symmetry: bool = True) -> pd.DataFrame:
+                   ties: str = "exact", gamma: float = GAMMA, engine=None) -> pd.DataFrame:
     """The best world of each family in ``sources`` and of ``family`` itself, all evaluated over ``family``.
 
     ``table`` is :func:`rank` of ``family``; each source family is ranked over
@@ -259,9 +263,13 @@ def policy_comparison(family: Family, options: SimulatorOptions = DEFAULT_OPTION
                          "optimal_actions": np.add.reduceat(mask.sum(1), R.offsets[:-1]) / R.n_states})
 
 
-def random_policy_utilities(world: World, n_policies: int, seed: int, options: SimulatorOptions = DEFAULT_OPTIONS,
-                            reward: RewardFunction = DEFAULT_REWARD, gamma: float = GAMMA) -> np.ndarray:
-    """Utilities of ``n_policies`` random stochastic policies (rows drawn from a flat Dirichlet)."""
+def random_policy_utilities(world: World, n_policies: int, seed: int | np.random.Generator,
+                            options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                            gamma: float = GAMMA) -> np.ndarray:
+    """Utilities of ``n_policies`` random stochastic policies (rows drawn from a flat Dirichlet).
+
+    ``seed`` is an integer or a ``numpy.random.Generator`` (used as it is, so it advances).
+    """
     m = realize(world, options, reward)
     rng = np.random.default_rng(seed)
     return np.array([utility(m, rng.dirichlet(np.ones(3), m.n_states), gamma) for _ in range(n_policies)])

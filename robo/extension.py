@@ -47,15 +47,10 @@ from functools import lru_cache
 import numpy as np
 
 from .blockworld import SENSORS, decode
-from .mdp import Environment, check_policy
+from .mdp import Environment, check_choice, check_policy
 
 RULES = ("uniform", "similar")
 DISTANCES = ("l1", "linf", "l2")
-
-
-def _check_choice(name: str, value, allowed) -> None:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -75,8 +70,8 @@ class Extension:
     k: int = 1
 
     def __post_init__(self):
-        _check_choice("rule", self.rule, RULES)
-        _check_choice("distance", self.distance, DISTANCES)
+        check_choice("rule", self.rule, RULES)
+        check_choice("distance", self.distance, DISTANCES)
         if isinstance(self.k, bool) or not isinstance(self.k, (int, np.integer)) or self.k < 1:
             raise ValueError(f"k must be an integer >= 1, got {self.k!r}")
 
@@ -112,7 +107,7 @@ def sensor_range_of(n_states: int) -> int:
 @lru_cache(maxsize=8)
 def reading_distances(distance: str = "l1", sensor_range: int = 5) -> np.ndarray:
     """``D[s, t]``: the distance between readings s and t of the state action space, shape ``(|S|, |S|)``."""
-    _check_choice("distance", distance, DISTANCES)
+    check_choice("distance", distance, DISTANCES)
     x = decode(np.arange((sensor_range + 1) ** len(SENSORS)), sensor_range)
     diff = np.abs(x[:, None, :] - x[None, :, :])
     if distance == "l1":

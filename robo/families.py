@@ -3,19 +3,25 @@
 - ``one-block``, ``two-block``, ``three-block``: every world with exactly
   that many blocks in the 8x8 interior (64, 2016 and 41,664 worlds).
 - ``random:N:K:SEED``: K worlds of N distinct random blocks each, drawn by
-  ``numpy.random.default_rng(SEED)``.
+  ``numpy.random.default_rng(SEED)``; N, K and SEED in ASCII digits. A
+  family's ``name`` is its canonical spelling (``random:02:5:7`` is
+  ``random:2:5:7``).
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
+from functools import cached_property
 from itertools import combinations
 
 import numpy as np
 
 from .blockworld import N_CELLS, SIZE, World
+from .symmetry import closed_under_symmetry
 
 COMPLETE = {"one-block": 1, "two-block": 2, "three-block": 3}
 FAMILY_HELP = "one-block, two-block, three-block or random:N:K:SEED"
+_RANDOM = re.compile(r"random:([0-9]+):([0-9]+):([0-9]+)")
 
 
 @dataclass(frozen=True)
@@ -28,10 +34,10 @@ class Family:
     def __len__(self) -> int:
         return len(self.worlds)
 
-    @property
+    @cached_property
     def closed_under_symmetry(self) -> bool:
-        """Whether every symmetry of the square maps the family onto itself."""
-        return self.name in COMPLETE
+        """Whether every symmetry of the square maps the family onto itself (computed from the worlds)."""
+        return closed_under_symmetry(self.worlds)
 
 
 def all_worlds(n_blocks: int) -> tuple[World, ...]:
@@ -41,7 +47,9 @@ def all_worlds(n_blocks: int) -> tuple[World, ...]:
 
 
 def random_worlds(n_blocks: int, n_worlds: int, rng: np.random.Generator) -> tuple[World, ...]:
-    """``n_worlds`` worlds of ``n_blocks`` distinct random blocks each."""
+    """``n_worlds`` worlds of ``n_blocks`` distinct random blocks each, drawn by ``rng``."""
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator, such as numpy.random.default_rng(seed), got {rng!r}")
     if not 0 <= n_blocks < N_CELLS:
         raise ValueError(f"a random world has 0..{N_CELLS - 1} blocks, got {n_blocks}")
     if n_worlds < 1:
@@ -55,13 +63,10 @@ def parse_family(spec: str) -> Family:
     if spec in COMPLETE:
         return Family(spec, all_worlds(COMPLETE[spec]))
     if isinstance(spec, str) and spec.startswith("random:"):
-        parts = spec.split(":")[1:]
-        try:
-            n, k, seed = (int(p) for p in parts)
-            if len(parts) != 3 or not (0 <= n < N_CELLS and k >= 1 and seed >= 0):
-                raise ValueError
-        except ValueError:
+        m = _RANDOM.fullmatch(spec)
+        n, k, seed = (int(x) for x in m.groups()) if m else (-1, 0, 0)
+        if not (0 <= n < N_CELLS and k >= 1):
             raise ValueError(f"malformed family {spec!r}: write random:N:K:SEED with integers "
-                             f"N in 0..{N_CELLS - 1}, K >= 1 and SEED >= 0") from None
-        return Family(spec, random_worlds(n, k, np.random.default_rng(seed)))
+                             f"N in 0..{N_CELLS - 1}, K >= 1 and SEED >= 0 (ASCII digits)")
+        return Family(f"random:{n}:{k}:{seed}", random_worlds(n, k, np.random.default_rng(seed)))
     raise ValueError(f"unknown family {spec!r}: use {FAMILY_HELP}")

@@ -28,6 +28,9 @@ def extended_random_optimal_policies(realizations: Sequence[Realization], gamma:
 
 def family_utility(policy, realizations: Sequence[Realization], gamma: float = GAMMA) -> float:
     """:math:`V_{\\mathbf{E}}(\\pi)`, the mean utility of ``policy`` over the family."""
+    realizations = list(realizations)
+    if not realizations:
+        raise ValueError("a family needs at least one realization")
     return float(np.mean([utility(m, restrict(policy, m.environment), gamma) for m in realizations]))
 
 

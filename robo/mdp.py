@@ -39,12 +39,48 @@ def check_gamma(gamma) -> float:
     return g
 
 
+def check_choice(name: str, value, allowed):
+    """``value`` if it is one of ``allowed``, else ``ValueError``: "NAME must be one of A, B, got X"."""
+    try:
+        known = value in allowed
+    except (TypeError, ValueError):  # unhashable, or an array
+        known = False
+    if not known:
+        raise ValueError(f"{name} must be one of {', '.join(map(str, allowed))}, got {value!r}")
+    return value
+
+
+def sweep_bound(gamma: float, accuracy: float, reward_bound: float) -> int:
+    """Sweeps after which value iteration from ``v = 0`` has surely stopped.
+
+    Sweep ``k`` changes ``v`` by at most ``gamma^(k-1) * reward_bound`` (a
+    contraction), so it stops once that is below ``accuracy``; the bound adds
+    10% and 12 sweeps for round-off.
+    """
+    if not reward_bound > accuracy or gamma == 0.0:
+        return 12
+    return int(np.log(accuracy / reward_bound) / np.log(gamma) * 1.1) + 12
+
+
+def is_integer(x) -> bool:
+    """Whether ``x`` is a Python or numpy integer (not a bool)."""
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
 @dataclass(frozen=True)
 class StateActionSpace:
     """:math:`\\mathbb{E} = (S, A)`: states ``0..n_states-1`` and the actions of each."""
 
     n_states: int
     actions: tuple[str, ...]
+
+    def __post_init__(self):
+        if not is_integer(self.n_states) or self.n_states < 1:
+            raise ValueError(f"a state action space has n_states >= 1 (an integer), got {self.n_states!r}")
+        actions = tuple(self.actions) if isinstance(self.actions, (tuple, list)) else None
+        if not actions or not all(isinstance(a, str) for a in actions) or len(set(actions)) != len(actions):
+            raise ValueError(f"actions must be a non-empty sequence of distinct names, got {self.actions!r}")
+        object.__setattr__(self, "actions", actions)
 
     @property
     def n_actions(self) -> int:
@@ -98,6 +134,8 @@ class MDP:
         R = np.asarray(self.R, float)
         if R.shape != self.environment.P.shape:
             raise ValueError(f"R must have the shape of P, {self.environment.P.shape}, got {R.shape}")
+        if not np.isfinite(R).all():
+            raise ValueError("R must be finite: it holds NaN or infinite rewards")
         object.__setattr__(self, "R", R)
 
     @property
@@ -159,15 +197,20 @@ class ValueIterationResult:
 
 
 def value_iteration(mdp: MDP, gamma: float = GAMMA, accuracy: float = ACCURACY,
-                    max_iterations: int = 100_000) -> ValueIterationResult:
+                    max_iterations: int | None = None) -> ValueIterationResult:
     """Bellman's value iteration from ``v = 0``.
 
     Stops when successive sweeps differ by less than ``accuracy`` in the sup
     norm, the paper's "accuracy 10^-6"; ``q`` is then computed from ``v``.
+    ``max_iterations`` defaults to :func:`sweep_bound`, enough for any gamma
+    in [0, 1); only round-off (an accuracy near machine precision times
+    ``max |V|``) can then keep it from stopping, a ``RuntimeError``.
     """
     gamma = check_gamma(gamma)
     if not accuracy > 0:
         raise ValueError(f"accuracy must be positive, got {accuracy!r}")
+    if max_iterations is None:
+        max_iterations = sweep_bound(gamma, accuracy, float(np.abs(mdp.r).max(initial=0.0)))
     v = np.zeros(mdp.n_states)
     for k in range(1, max_iterations + 1):
         new = (mdp.r + gamma * mdp.P @ v).max(0) if mdp.n_states else v

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mdp import ACCURACY, GAMMA, MDP, Environment, action_values, check_policy, evaluate, value_iteration
+from .mdp import (ACCURACY, GAMMA, MDP, Environment, action_values, check_choice, check_policy, evaluate,
+                  value_iteration)
 
 TIES = ("exact", "value-iteration")
 # A tie rule is a preference order over the actions (forward, left, right = 0, 1, 2):
@@ -56,16 +57,13 @@ def optimal_actions(mdp: MDP, gamma: float = GAMMA, *, ties: str = "exact",
     within ``tolerance`` (default the accuracy 1e-6), which can miss a tie or
     admit a near tie.
     """
-    if ties == "exact":
+    if check_choice("ties", ties, TIES) == "exact":
         v, q = optimal_values(mdp, gamma)
         tol = EXACT_TOLERANCE if tolerance is None else tolerance
         tol *= max(1.0, np.abs(v).max(initial=0))
-    elif ties == "value-iteration":
-        res = value_iteration(mdp, gamma)
-        v, q = res.v, res.q
-        tol = ACCURACY if tolerance is None else tolerance
     else:
-        raise ValueError(f"ties must be one of {TIES}, got {ties!r}")
+        q = value_iteration(mdp, gamma).q
+        tol = ACCURACY if tolerance is None else tolerance
     return (q >= q.max(0) - tol).T
 
 
@@ -88,8 +86,7 @@ def optimal_policy(mdp: MDP, gamma: float = GAMMA, *, tie_rule: str = "first", *
 
 def pick_optimal(mask: np.ndarray, tie_rule: str = "first") -> np.ndarray:
     """One action of each row of an optimal-action mask ``(n, A)``, by ``tie_rule``; a policy ``(n, A)``."""
-    if tie_rule not in TIE_RULES:
-        raise ValueError(f"tie_rule must be one of {', '.join(TIE_RULES)}, got {tie_rule!r}")
+    check_choice("tie_rule", tie_rule, TIE_RULES)
     order = np.array(PREFERENCES[tie_rule])
     pick = order[mask[:, order].argmax(1)]
     return np.eye(mask.shape[1])[pick]

@@ -125,6 +125,10 @@ def observe(worlds: Sequence[World], options: SimulatorOptions = SimulatorOption
             reward: RewardFunction = RewardFunction()) -> Realizations:
     """Observe every world at once and return their realizations (vectorized, in chunks of worlds)."""
     worlds = tuple(worlds)
+    if not worlds:
+        raise ValueError("observe needs at least one world")
+    if not all(isinstance(w, World) for w in worlds):
+        raise ValueError(f"observe takes World objects, got {next(w for w in worlds if not isinstance(w, World))!r}")
     if len(worlds) <= OBSERVE_CHUNK:
         return _observe(worlds, options, reward)
     return concatenate([_observe(worlds[i:i + OBSERVE_CHUNK], options, reward)

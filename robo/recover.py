@@ -481,7 +481,7 @@ def _propose(cells: tuple[int, ...], rng: np.random.Generator, min_blocks: int, 
     return tuple(sorted(out))
 
 
-def anneal(objective: Objective, seed: int = 0, budget_evaluations: int | None = None,
+def anneal(objective: Objective, seed: int | np.random.Generator = 0, budget_evaluations: int | None = None,
            budget_seconds: float | None = None, n_chains: int = 32, min_blocks: int = 1, max_blocks: int = 12,
            t_start: float = 100.0, t_end: float = 1.0, cycle: int = 40, stop_at_match: bool = False,
            progress: bool = True, keep: int = 20) -> Found:
@@ -491,7 +491,8 @@ def anneal(objective: Objective, seed: int = 0, budget_evaluations: int | None =
     proposals in one batch; a proposal is accepted by the Metropolis rule at
     temperature T (in printed units), which falls geometrically from
     ``t_start`` to ``t_end`` over ``cycle`` steps; then every chain restarts,
-    half from a fresh random layout and half from one of the best found. Seeded by ``seed``; with an evaluation budget
+    half from a fresh random layout and half from one of the best found. Seeded by ``seed``, an integer or a
+    ``numpy.random.Generator`` (used as it is, so it advances); with an evaluation budget
     the result is reproducible, with a time budget it depends on the machine.
     """
     if budget_evaluations is None and budget_seconds is None:
@@ -761,6 +762,22 @@ def _candidates(found: Found, n: int) -> list[tuple[int, ...]]:
 
 def _world_from_key(cells) -> World:
     return worlds_of([cells])[0]
+
+
+def check_output(path) -> None:
+    """``ValueError`` unless :func:`save` can write ``path``: probed with a temp file, removed at once."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise ValueError(f"cannot write {path}: it is a directory")
+    if not os.path.isdir(folder):
+        raise ValueError(f"cannot write {path}: no folder {folder}")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".recovered-", suffix=".json")
+    except OSError as e:
+        raise ValueError(f"cannot write {path}: {e.strerror or e}") from None
+    os.close(fd)
+    os.unlink(tmp)
 
 
 def save(record: dict, path) -> None:

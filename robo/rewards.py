@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .blockworld import decode
+from .blockworld import SIZE, decode
+from .mdp import check_choice, is_integer
 
 INEQUALITIES = ("strict", "literal")
 PRECEDENCE = ("reward", "punish")
@@ -51,10 +52,10 @@ class RewardFunction:
     precedence: str = "reward"
 
     def __post_init__(self):
-        if self.inequalities not in INEQUALITIES:
-            raise ValueError(f"inequalities must be one of {INEQUALITIES}, got {self.inequalities!r}")
-        if self.precedence not in PRECEDENCE:
-            raise ValueError(f"precedence must be one of {PRECEDENCE}, got {self.precedence!r}")
+        if not is_integer(self.far) or not 0 <= self.far <= SIZE:
+            raise ValueError(f"far must be an integer from 0 to {SIZE}, got {self.far!r}")
+        check_choice("inequalities", self.inequalities, INEQUALITIES)
+        check_choice("precedence", self.precedence, PRECEDENCE)
 
     def __call__(self, s, a, s_next, sensor_range: int = 5) -> np.ndarray:
         """R(s', a, s) for arrays of state numbers ``s``, actions ``a`` and ``s_next`` (broadcast)."""

@@ -40,6 +40,7 @@ from functools import cached_property
 import numpy as np
 
 from .blockworld import N_POSES, free_poses, occupancies, step
+from .mdp import check_choice
 from .realization import Realizations
 
 DYNAMICS = ("realization", "pose")
@@ -47,9 +48,7 @@ EPISODE_STEPS = 200  # gamma**200 / (1 - gamma) < 1e-3 for gamma = 0.95: the tru
 
 
 def check_dynamics(dynamics: str) -> str:
-    if dynamics not in DYNAMICS:
-        raise ValueError(f"dynamics must be one of {', '.join(map(repr, DYNAMICS))}, got {dynamics!r}")
-    return dynamics
+    return check_choice("dynamics", dynamics, DYNAMICS)
 
 
 @dataclass(frozen=True, eq=False)

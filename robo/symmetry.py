@@ -14,6 +14,7 @@ from typing import Sequence
 import numpy as np
 
 from .blockworld import SIZE, World, decode, encode
+from .mdp import is_integer
 
 N_ELEMENTS = 8
 NAMES = ("identity", "rot90", "rot180", "rot270", "mirror", "mirror-rot90", "mirror-rot180", "mirror-rot270")
@@ -31,14 +32,23 @@ def _cell_permutations() -> np.ndarray:
 
 
 CELL_PERMUTATIONS = _cell_permutations()  # (8, 64): cell -> image cell
+_PADDED_PERMUTATIONS = np.concatenate([CELL_PERMUTATIONS, np.full((N_ELEMENTS, 1), SIZE * SIZE)], 1)  # 64 stays 64
+
+
+def check_element(g) -> int:
+    """``g`` if it numbers an element (0..7), else ``ValueError``."""
+    if not is_integer(g) or not 0 <= g < N_ELEMENTS:
+        raise ValueError(f"a symmetry is numbered 0..{N_ELEMENTS - 1}, got {g!r}")
+    return int(g)
 
 
 def is_mirror(g: int) -> bool:
-    return g >= 4
+    return check_element(g) >= 4
 
 
 def transform(world: World, g: int) -> World:
     """The image of ``world`` under element ``g``."""
+    g = check_element(g)
     cells = np.array([r * SIZE + c for r, c in world.blocks], np.int64)
     image = CELL_PERMUTATIONS[g][cells]
     return World(tuple((int(x // SIZE), int(x % SIZE)) for x in image))
@@ -62,6 +72,19 @@ def cell_sets(worlds: Sequence[World]) -> np.ndarray:
     return out
 
 
+def closed_under_symmetry(worlds: Sequence[World]) -> bool:
+    """Whether every element maps the family ``worlds`` onto itself, counting repeated worlds.
+
+    A quarter turn and a mirror generate the group, so checking those two suffices.
+    """
+    cells, perms = cell_sets(worlds), _PADDED_PERMUTATIONS
+
+    def ordered(rows):
+        return rows[np.lexsort(rows.T[::-1])] if rows.size else rows
+
+    return all(np.array_equal(ordered(np.sort(perms[g][cells], axis=-1)), ordered(cells)) for g in (1, 4))
+
+
 def orbit_keys(cells: np.ndarray, elements=range(N_ELEMENTS)) -> np.ndarray:
     """For each world (rows of sorted cell numbers, padded with 64), a key equal exactly within orbits.
 
@@ -69,7 +92,7 @@ def orbit_keys(cells: np.ndarray, elements=range(N_ELEMENTS)) -> np.ndarray:
     """
     cells = np.asarray(cells, np.int64)
     n_worlds, k = cells.shape
-    perms = np.concatenate([CELL_PERMUTATIONS, np.full((N_ELEMENTS, 1), SIZE * SIZE)], 1)  # 64 stays 64
+    perms = _PADDED_PERMUTATIONS
     images = np.sort(perms[list(elements)][:, cells], axis=-1)  # (G, W, k)
     if k == 0:
         return np.zeros(n_worlds, np.int64)
