@@ -5,7 +5,8 @@ import pytest
 from robo import batch
 from robo.blockworld import World
 from robo.families import parse_family
-from robo.generalization import cross_utilities, extended_random_optimal_policies, generalization_utilities
+from robo.generalization import (cross_utilities, extended_random_optimal_policies, family_utility,
+                                 generalization_utilities)
 from robo.mdp import value_iteration
 from robo.policies import optimal_actions
 from robo.realization import observe
@@ -27,6 +28,23 @@ def test_value_iteration_matches_each_world_on_its_own(sample):
         lo, hi = sample.offsets[w], sample.offsets[w + 1]
         assert sol.iterations[w] == res.iterations
         assert np.allclose(sol.v[lo:hi], res.v, atol=1e-12, rtol=0)
+
+
+def test_value_iteration_converges_for_gamma_close_to_one(sample):
+    gamma = 0.9995  # about 30,000 sweeps with the paper's accuracy
+    few = sample.subset([0, 1])
+    sol = batch.value_iteration(batch.union(few), gamma)
+    assert np.all(np.isfinite(sol.v)) and np.abs(sol.v).max() <= 1 / (1 - gamma)
+    assert sol.iterations.max() > 25_000
+    assert np.allclose(sol.v[few.offsets[0]:few.offsets[1]], value_iteration(few[0], gamma).v, atol=1e-9, rtol=0)
+    policies = batch.extend(batch.random_optimal_policies(batch.union(few), gamma), few)
+    iterative = batch.cross_utilities(policies, few, gamma, method="iterative")
+    assert np.abs(iterative - batch.cross_utilities(policies, few, gamma)).max() < 1e-5
+
+
+def test_a_family_utility_needs_a_family(sample):
+    with pytest.raises(ValueError, match="at least one realization"):
+        family_utility(np.full((sample.space.n_states, 3), 1 / 3), [])
 
 
 @pytest.mark.parametrize("ties", ["exact", "value-iteration"])

@@ -130,13 +130,30 @@ def test_encode_decode_roundtrip():
     (((1, -1),), "outside the interior"),
     (((1, 1), (1, 1)), "given twice"),
     ((("a", 1),), "pair"),
+    (((1.7, 2),), "pair .* of integers"),  # not truncated to (1, 2)
+    (((1, 2.0),), "pair .* of integers"),
+    (((True, 1),), "pair .* of integers"),
+    (((1, 2, 3),), "pair"),
+    ((1, 2), "pair"),
+    (None, "blocks must be a sequence"),
+    ("1,2", "blocks must be a sequence"),
 ])
 def test_bad_worlds_are_refused(blocks, message):
     with pytest.raises(ValueError, match=message):
         World(blocks)
 
 
-@pytest.mark.parametrize("text", ["1", "1,2,3", "a,b", "", "1.5,2"])
+def test_numpy_integer_cells_are_integers():
+    assert World(((np.int64(1), np.int32(2)),)).blocks == ((1, 2),)
+
+
+def test_observing_no_world_is_refused():
+    with pytest.raises(ValueError, match="at least one world"):
+        observe([])
+
+
+@pytest.mark.parametrize("text", ["1", "1,2,3", "a,b", "", "1.5,2", "1_0,2", " 1,2", "1,2 ", "1, 2", "+1,2",
+                                  "\u0661,2", "1,\uff12"])
 def test_malformed_cells_are_refused(text):
     with pytest.raises(ValueError, match="malformed cell"):
         World.parse([text])

@@ -3,14 +3,24 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
+from robo import cli, experiments, recover
+
 ROBO = [sys.executable, "-m", "robo.cli"]
+REPO = Path(__file__).resolve().parents[1]
 
 
 def run(*args):
     return subprocess.run(ROBO + list(args), capture_output=True, text=True, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+
+
+def one_error_line(p, message):
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and p.stdout == "", p.stderr
+    assert len(lines) == 1 and lines[0].startswith("robo: error: ") and message in lines[0], p.stderr
 
 
 def test_world_json_for_the_empty_world():
@@ -22,6 +32,8 @@ def test_world_json_for_the_empty_world():
     assert round(out["utility"]["optimal"], 3) == 19.264
     assert round(out["utility"]["random"], 3) == -4.473
     assert round(out["utility"]["random_optimal"], 3) == 19.264
+    # both exact evaluations of optimal policies, so equal up to round-off (not value iteration's mean V)
+    assert abs(out["utility"]["optimal"] - out["utility"]["random_optimal"]) < 1e-9
 
 
 def test_world_text_draws_the_world():
@@ -81,6 +93,21 @@ def test_rank_in_resumable_chunks_prints_the_same_json(tmp_path):
     (["world", "--gamma", "1"], "gamma must be in [0, 1)"),
     (["world", "--gamma", "-0.5"], "gamma must be in [0, 1)"),
     (["world", "--gamma", "abc"], "gamma must be"),
+    (["world", "--gamma", "nan"], "gamma must be in [0, 1)"),
+    (["world", "--gamma", "inf"], "gamma must be in [0, 1)"),
+    (["world", "1_0,2"], "malformed cell"),
+    (["world", "+1,2"], "malformed cell"),
+    (["world", " 1,2"], "malformed cell"),
+    (["world", "\u0661,2"], "malformed cell"),
+    (["generalize", "1,1", "--family", "five-block"], "unknown family"),
+    (["generalize", "1,1", "--family", "random:2:3"], "malformed family"),
+    (["generalize", "1,1", "--family", "random:2:0:1"], "malformed family"),
+    (["generalize", "9,1", "--family", "one-block"], "outside the interior"),
+    (["rank", "--family", "random:2:3:-1"], "malformed family"),
+    (["rank", "--family", "random:1_0:2:0"], "malformed family"),
+    (["rank", "--family", "random: 2:2:0"], "malformed family"),
+    (["rank", "--family", "one-block", "--workers", "1_0"], "must be a positive integer"),
+    (["recover", "--seed", "+1"], "seed must be an integer"),
     (["rank", "--family", "five-block"], "unknown family"),
     (["rank", "--family", "random:2:3"], "malformed family"),
     (["rank", "--family", "random:x:3:1"], "malformed family"),
@@ -99,13 +126,7 @@ def test_rank_in_resumable_chunks_prints_the_same_json(tmp_path):
     (["rank", "--family", "one-block", "--chunk-worlds", "many"], "must be a positive integer"),
 ])
 def test_bad_input_gets_one_line_and_status_2(args, message):
-    p = run(*args)
-    assert p.returncode == 2
-    assert p.stdout == ""
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1, p.stderr
-    assert lines[0].startswith("robo: error: ") and message in lines[0]
-    assert "Traceback" not in p.stderr
+    one_error_line(run(*args), message)
 
 
 def test_rank_without_symmetry_gives_the_same_ranking():
@@ -115,3 +136,88 @@ def test_rank_without_symmetry_gives_the_same_ranking():
     # same utilities world by world, within round-off
     u = {tuple(map(tuple, w["blocks"])): w["utility"] for w in shared["worlds"]}
     assert max(abs(u[tuple(map(tuple, w["blocks"]))] - w["utility"]) for w in alone["worlds"]) < 1e-9
+
+
+def test_world_with_gamma_close_to_one():
+    gamma = 0.999
+    p = run("world", "--gamma", str(gamma), "--json")
+    assert p.returncode == 0, p.stderr
+    u = json.loads(p.stdout)["utility"]
+    assert all(abs(v) <= 1 / (1 - gamma) for v in u.values())
+    assert abs(u["optimal"] - u["random_optimal"]) < 1e-9 * abs(u["optimal"])
+    assert u["random"] < u["optimal"]
+
+
+def test_a_solver_that_fails_is_one_line_and_status_2(monkeypatch, capsys):
+    def fails(*args, **kwargs):
+        raise RuntimeError("value iteration did not reach accuracy 1e-06 in 12 sweeps")
+    monkeypatch.setattr(experiments, "world_summary", fails)
+    assert cli.main(["world"]) == 2
+    err = capsys.readouterr().err
+    assert err == "robo: error: value iteration did not reach accuracy 1e-06 in 12 sweeps\n"
+
+
+def test_a_family_name_is_echoed_in_its_canonical_spelling():
+    out = json.loads(run("rank", "--family", "random:02:3:007", "--json").stdout)
+    assert out["family"] == "random:2:3:7"
+    assert out == json.loads(run("rank", "--family", "random:2:3:7", "--json").stdout)
+
+
+@pytest.mark.parametrize("family", ["random:3:5:0", "one-block"])
+def test_rank_without_symmetry_in_resumable_chunks(tmp_path, family):
+    p = run("rank", "--family", family, "--no-symmetry", "--scheduler", "synchronous", "--run-dir", str(tmp_path),
+            "--json")
+    assert p.returncode == 0, p.stderr
+    assert "a run of" in p.stderr and "computed on this process" in p.stderr
+    alone, shared = json.loads(p.stdout), json.loads(run("rank", "--family", family, "--json").stdout)
+    u = {str(w["blocks"]): w["utility"] for w in shared["worlds"]}  # equal utilities may come in another order
+    assert len(alone["worlds"]) == len(u) and max(abs(u[str(w["blocks"])] - w["utility"]) for w in alone["worlds"]) < 1e-9
+
+
+def run_dirs(tmp_path):
+    (tmp_path / "a-file").write_text("not a directory")
+    yield tmp_path / "a-file", "is not a directory"
+    yield tmp_path / "a-file" / "below", "is not a directory"
+    if Path("/proc/self").is_dir():  # Linux: nothing can be made in /proc, not even by root
+        yield Path("/proc/robo-run"), "cannot use run dir /proc/robo-run: "
+
+
+def test_a_run_dir_that_cannot_be_used_is_one_line_and_status_2(tmp_path):
+    for run_dir, message in run_dirs(tmp_path):
+        p = run("rank", "--family", "random:2:3:0", "--scheduler", "synchronous", "--run-dir", str(run_dir))
+        one_error_line(p, message)
+        assert f"cannot use run dir {run_dir}" in p.stderr
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["a-file"]  # nothing left behind
+
+
+def test_recover_output_is_checked_before_the_search(tmp_path, monkeypatch, capsys):
+    def search(*args, **kwargs):
+        raise AssertionError("the search ran before the output was checked")
+    monkeypatch.setattr(recover, "search", search)
+    bad = [(tmp_path / "no-folder" / "x.json", "no folder"), (tmp_path, "it is a directory")]
+    if Path("/proc/self").is_dir():
+        bad.append((Path("/proc/robo-recovered.json"), "cannot write /proc/robo-recovered.json: "))
+    for output, message in bad:
+        assert cli.main(["recover", "--output", str(output), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("robo: error: ") and message in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []  # the probe left nothing
+
+
+SCRIPT = Path(sys.executable).parent / "robo"
+
+
+@pytest.mark.skipif(not SCRIPT.exists(), reason="no robo console script beside this Python")
+def test_the_installed_robo_console_script(tmp_path):
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    # what the script imports (from elsewhere than the repository, as an installed script does)
+    where = subprocess.run([sys.executable, "-c", "import robo; print(robo.__file__)"], cwd=tmp_path, env=env,
+                           capture_output=True, text=True).stdout.strip()
+    if Path(where).resolve().parent != REPO / "robo":
+        pytest.skip(f"the robo script would import {where}, not the code under test")
+    p = subprocess.run([str(SCRIPT), "world", "--json"], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["n_states"] == 56 and round(out["utility"]["random"], 3) == -4.473
+    one_error_line(subprocess.run([str(SCRIPT), "world", "8,8"], cwd=tmp_path, env=env, capture_output=True,
+                                  text=True), "outside the interior")

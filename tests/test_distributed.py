@@ -7,10 +7,11 @@ import sys
 import time
 
 import numpy as np
+import pandas as pd
 import pytest
 from dask.distributed import Client, LocalCluster
 
-from robo import batch, distributed
+from robo import batch, distributed, experiments
 from robo.distributed import Engine
 from robo.families import parse_family
 from robo.generalization import family_utility
@@ -59,6 +60,34 @@ def test_family_closed_under_symmetry_agrees_on_every_scheduler(client, tmp_path
         assert np.array_equal(res.utility, u) and np.array_equal(res.n_states, n_states)
     # Sect. 9.2's printed extremes, through the chunked path
     assert round(res.utility.max(), 3) == 14.873 and round(res.utility.min(), 3) == 13.584
+
+
+def test_rank_on_a_scheduler_given_by_its_address(client, tmp_path):
+    family = parse_family("random:3:20:4")
+    address = client.scheduler.address  # a string such as tcp://127.0.0.1:PORT, as the command line gives it
+    assert isinstance(address, str) and address.startswith("tcp://")
+    table = experiments.rank(family, engine=quiet(address, chunk_worlds=6, run_dir=tmp_path))
+    assert table.attrs["cost"].scheduler == address and table.attrs["cost"].computed == table.attrs["cost"].chunks
+    pd.testing.assert_frame_equal(table, experiments.rank(family), check_exact=True)
+
+
+def test_sharing_nothing_in_chunks_equals_the_single_process_path_bit_for_bit(tmp_path):
+    u, n_states = batch.generalization_utilities(ONE_BLOCK.worlds, closed_under_symmetry=True, use_symmetry=False)
+    res = distributed.generalization_utilities(ONE_BLOCK.worlds, closed_under_symmetry=True, use_symmetry=False,
+                                               engine=quiet("synchronous", chunk_worlds=16, run_dir=tmp_path))
+    assert np.array_equal(res.utility, u) and np.array_equal(res.n_states, n_states)
+    assert res.cost.chunks == 4 and res.cost.pairs == 64 * 64  # every world on its own
+    shared = distributed.generalization_utilities(ONE_BLOCK.worlds, closed_under_symmetry=True,
+                                                  engine=quiet("synchronous", run_dir=tmp_path / "shared"))
+    assert np.abs(shared.utility - res.utility).max() < 1e-9
+
+
+@pytest.mark.parametrize("where", ["a-file", "a-file/below"])
+def test_a_run_dir_that_cannot_be_made_is_refused_before_anything_runs(tmp_path, where):
+    (tmp_path / "a-file").write_text("")
+    with pytest.raises(ValueError, match="cannot use run dir .*: .*not a directory"):
+        distributed.generalization_utilities(SAMPLE.worlds[:2], engine=quiet("synchronous", run_dir=tmp_path / where))
+    assert [p.name for p in tmp_path.iterdir()] == ["a-file"]
 
 
 def test_extra_policies_over_a_family(client, tmp_path):

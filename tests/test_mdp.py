@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from robo.mdp import MDP, Environment, StateActionSpace, action_values, evaluate, utility, value_iteration
+from robo.mdp import (MDP, Environment, StateActionSpace, action_values, check_choice, evaluate, sweep_bound, utility,
+                      value_iteration)
 from robo.policies import optimal_values, random_policy
 
 
@@ -84,3 +85,42 @@ def test_bad_inputs_are_refused():
         Environment(space, np.array([1, 0]), np.ones((1, 2, 2)) / 2)
     with pytest.raises(ValueError, match="policy"):
         evaluate(two_state(), np.ones((2, 3)) / 3)
+
+
+@pytest.mark.parametrize("gamma", [0.999, 0.9999])
+def test_value_iteration_converges_for_gamma_close_to_one(gamma):
+    res = value_iteration(two_state(), gamma)  # far more sweeps than the old fixed cap of 100,000 for 0.9999
+    assert np.all(np.isfinite(res.v)) and np.abs(res.v).max() <= 1 / (1 - gamma)
+    assert res.v[1] == pytest.approx(1 / (1 - gamma), rel=1e-6)
+
+
+def test_the_sweep_bound_is_enough_and_grows_with_gamma():
+    m = two_state()
+    for gamma in (0.0, 0.5, 0.95, 0.999):
+        bound = sweep_bound(gamma, 1e-6, 1.0)
+        assert value_iteration(m, gamma).iterations <= bound
+    assert sweep_bound(0.9999, 1e-6, 1.0) > 100_000 > sweep_bound(0.95, 1e-6, 1.0)
+    with pytest.raises(RuntimeError, match="did not reach accuracy"):
+        value_iteration(m, 0.95, max_iterations=3)
+
+
+@pytest.mark.parametrize("make_it, message", [
+    (lambda: StateActionSpace(-1, ()), "n_states >= 1"),
+    (lambda: StateActionSpace(2.5, ("a",)), "n_states >= 1"),
+    (lambda: StateActionSpace(2, ()), "non-empty"),
+    (lambda: StateActionSpace(2, ("a", "a")), "distinct"),
+    (lambda: make([[[1.0]]], [[[np.nan]]]), "R must be finite"),
+    (lambda: make([[[1.0]]], [[[np.inf]]]), "R must be finite"),
+])
+def test_bad_spaces_and_rewards_are_refused(make_it, message):
+    with pytest.raises(ValueError, match=message) as e:
+        make_it()
+    assert "\n" not in str(e.value)
+
+
+def test_check_choice_names_the_allowed_values_without_quotes():
+    assert check_choice("colour", "red", ("red", "blue")) == "red"
+    with pytest.raises(ValueError, match=r"^colour must be one of red, blue, got 'green'$"):
+        check_choice("colour", "green", ("red", "blue"))
+    with pytest.raises(ValueError, match="colour must be one of"):
+        check_choice("colour", ["red"], ("red", "blue"))  # unhashable

@@ -50,3 +50,8 @@ def test_one_block_utility_is_symmetric_without_using_symmetry():
         grid[world.blocks[0]] = value
     for image in (np.rot90(grid), grid[:, ::-1], grid.T):
         assert np.allclose(image, grid, atol=1e-9)
+
+
+def test_the_best_two_block_world_has_126_states_sect_9_3():
+    two = rank(parse_family("two-block"))
+    assert int(two.n_states.iloc[0]) == 126

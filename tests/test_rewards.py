@@ -75,3 +75,15 @@ def test_table_shape():
 def test_bad_reward_options(kw):
     with pytest.raises(ValueError, match="must be one of"):
         RewardFunction(**kw)
+
+
+@pytest.mark.parametrize("far", [-1, 9, 2.5, True, "3", None])
+def test_far_must_be_a_reading(far):
+    with pytest.raises(ValueError, match="far must be an integer from 0 to 8"):
+        RewardFunction(far=far)
+
+
+def test_far_changes_the_reward():
+    states = np.array([0, 1295])  # all sensors 0, all sensors 5
+    # moving towards obstacles until every sensor reads 5: +1 only if 5 counts as far
+    assert RewardFunction(far=5)(states[0], 0, states[1]) == 1.0 and RewardFunction(far=0)(states[0], 0, states[1]) == -1.0

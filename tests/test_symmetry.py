@@ -1,5 +1,6 @@
 """The symmetry of the square: rotations keep a realization, mirrors mirror it."""
 import numpy as np
+import pytest
 from hypothesis import given, strategies as st
 
 from conftest import worlds
@@ -28,9 +29,10 @@ def test_mirroring_a_world_mirrors_its_realization(world, g):
     assert np.array_equal(np.sort(image), b.states)
     rows = b.environment.index(image)  # row in b of each state of a
     for act in range(3):
-        mirrored = np.zeros_like(b.P[0])
-        mirrored[np.ix_(rows, rows)] = a.P[act]
-        assert np.array_equal(mirrored, b.P[MIRROR_ACTIONS[act]])
+        for table_a, table_b in ((a.P, b.P), (a.R, b.R)):  # the reward is mirrored too
+            mirrored = np.full_like(table_b[0], np.nan)
+            mirrored[np.ix_(rows, rows)] = table_a[act]
+            assert np.array_equal(mirrored, table_b[MIRROR_ACTIONS[act]])
 
 
 def test_group_has_eight_distinct_elements():
@@ -49,3 +51,11 @@ def test_class_counts_follow_burnside():
         ws = all_worlds(n)
         for elements in (range(8), range(4), (0, 2), (0, 4)):
             assert classes(ws, elements).max() + 1 == burnside(ws, elements)
+
+
+@pytest.mark.parametrize("g", [8, -1, 9, 1.0, "1", True])
+def test_an_element_is_numbered_0_to_7(g):
+    with pytest.raises(ValueError, match="numbered 0..7"):
+        transform(World(((0, 1),)), g)
+    with pytest.raises(ValueError, match="numbered 0..7"):
+        is_mirror(g)
