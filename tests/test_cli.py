@@ -171,7 +171,8 @@ def test_rank_without_symmetry_in_resumable_chunks(tmp_path, family):
     assert "a run of" in p.stderr and "computed on this process" in p.stderr
     alone, shared = json.loads(p.stdout), json.loads(run("rank", "--family", family, "--json").stdout)
     u = {str(w["blocks"]): w["utility"] for w in shared["worlds"]}  # equal utilities may come in another order
-    assert len(alone["worlds"]) == len(u) and max(abs(u[str(w["blocks"])] - w["utility"]) for w in alone["worlds"]) < 1e-9
+    assert len(alone["worlds"]) == len(u)
+    assert max(abs(u[str(w["blocks"])] - w["utility"]) for w in alone["worlds"]) < 1e-9
 
 
 def run_dirs(tmp_path):

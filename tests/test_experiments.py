@@ -3,7 +3,7 @@ import numpy as np
 
 from robo.blockworld import World
 from robo.distributed import Engine
-from robo.experiments import best_by_blocks, generalize, rank, transfer
+from robo.experiments import best_by_blocks, generalize, random_policy_utilities, rank, transfer
 from robo.families import parse_family
 
 TARGET = parse_family("random:2:6:3")
@@ -27,3 +27,10 @@ def test_best_by_blocks_puts_each_familys_best_over_the_target():
     assert out.blocks[0] == best_one.blocks and out.n_states[0] == best_one.n_states
     assert abs(out.utility[0] - generalize(World(best_one.blocks), TARGET)) < 1e-9
     assert out.utility[1] == table.utility[0] and out.blocks[1] == table.blocks[0]
+
+
+def test_random_policy_utilities_take_a_seed_or_a_generator():
+    by_seed = random_policy_utilities(World(), 4, 3)
+    rng = np.random.default_rng(3)
+    assert np.array_equal(random_policy_utilities(World(), 4, rng), by_seed)
+    assert not np.array_equal(random_policy_utilities(World(), 4, rng), by_seed)  # the generator advanced

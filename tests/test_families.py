@@ -9,8 +9,8 @@ from robo.families import Family, parse_family, random_worlds
 from robo.symmetry import transform
 
 
-@pytest.mark.parametrize("spec", ["random:1_0:2:0", "random: 2:2:0", "random:2:2:0 ", "random:+2:2:0",
-                                  "random:2:2:-1", "random:\u0662:2:0", "random:2:\uff12:0", "random:2:2", "random:2:2:0:1",
+@pytest.mark.parametrize("spec", ["random:1_0:2:0", "random: 2:2:0", "random:2:2:0 ", "random:+2:2:0", "random:2:2:-1",
+                                  "random:\u0662:2:0", "random:2:\uff12:0", "random:2:2", "random:2:2:0:1",
                                   "random:64:2:0", "random:2:0:0", "random:2:2:1e3"])
 def test_malformed_random_families_are_refused(spec):
     with pytest.raises(ValueError, match="malformed family"):

@@ -86,4 +86,5 @@ def test_far_must_be_a_reading(far):
 def test_far_changes_the_reward():
     states = np.array([0, 1295])  # all sensors 0, all sensors 5
     # moving towards obstacles until every sensor reads 5: +1 only if 5 counts as far
-    assert RewardFunction(far=5)(states[0], 0, states[1]) == 1.0 and RewardFunction(far=0)(states[0], 0, states[1]) == -1.0
+    assert RewardFunction(far=5)(states[0], 0, states[1]) == 1.0
+    assert RewardFunction(far=0)(states[0], 0, states[1]) == -1.0
