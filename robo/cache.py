@@ -1,8 +1,8 @@
 """An on-disk cache for expensive results, keyed by the call and by the library's code.
 
 A result is stored under a hash of the function's name, its arguments and the
-source of every module of the ``robo`` package, so changing either one
-recomputes it. Files are written atomically (temporary file, then rename).
+source of every module and data file of the ``robo`` package, so changing either
+one recomputes it. Files are written atomically (temporary file, then rename).
 """
 from __future__ import annotations
 
@@ -23,18 +23,20 @@ from . import paths
 
 @lru_cache(maxsize=1)
 def code_version() -> str:
-    """SHA-256 of the source of every module of the package."""
+    """SHA-256 of the source of every module and data file of the package."""
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.rglob("*.py")):
-        digest.update(path.relative_to(Path(__file__).parent).as_posix().encode())
+    package = Path(__file__).parent
+    for path in sorted([*package.rglob("*.py"), *package.glob("data/*")]):
+        digest.update(path.relative_to(package).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
 
 
 def _canonical(value):
     from .families import Family
-    if isinstance(value, Family):  # a family is named by its spec, seed included
-        return {"__family__": value.name}
+    if isinstance(value, Family):  # its spec and its worlds: a hand-made family may reuse a name
+        cells = json.dumps([w.blocks for w in value.worlds])
+        return {"__family__": value.name, "worlds": hashlib.sha256(cells.encode()).hexdigest()}
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {"__type__": type(value).__name__,
                 **{f.name: _canonical(getattr(value, f.name)) for f in dataclasses.fields(value)}}

@@ -13,7 +13,7 @@ import pandas as pd
 from . import batch
 from .blockworld import ACTIONS, SENSORS, SimulatorOptions, World, decode
 from .families import Family, parse_family, random_worlds
-from .mdp import GAMMA, evaluate, utility, value_iteration
+from .mdp import GAMMA, evaluate, utility
 from .policies import extend, optimal_policy, optimal_values, random_optimal_policy, random_policy, restrict
 from .realization import observe, realize
 from .rewards import RewardFunction
@@ -132,11 +132,12 @@ def example_tables(worlds: dict, options: SimulatorOptions = DEFAULT_OPTIONS, re
     ms = {name: realize(w, options, reward) for name, w in worlds.items()}
     star = {name: extend(optimal_policy(m, gamma, tie_rule=tie_rule, ties=ties), m.environment) for name, m in ms.items()}
     rand_star = extend(random_optimal_policy(ms["B1"], gamma, ties=ties), ms["B1"].environment)
-    own = {name: value_iteration(m, gamma).utility for name, m in ms.items()}
     rand = {name: utility(m, random_policy(m.n_states), gamma) for name, m in ms.items()}
 
     def in_world(policy, name):
         return utility(ms[name], restrict(policy, ms[name].environment), gamma)
+
+    own = {name: in_world(star[name], name) for name in ms}  # exact V(π_i*), not value iteration's mean
 
     rows = ["B1", "B2", "B3"]
     table1 = pd.DataFrame({"pi_1*": [in_world(star["B1"], b) for b in rows], "pi_i*": [own[b] for b in rows],
