@@ -84,6 +84,11 @@ class Chapter:
         # text is glued as Markdown (use {glue:md}); numbers as themselves (use {glue:text}`name:.3f`)
         glue(name, Markdown(value) if isinstance(value, str) else value, display=display)
 
+    def glue_all(self, values: dict) -> None:
+        """:meth:`glue` each item of ``values`` (a library function's results, by key)."""
+        for name, value in values.items():
+            self.glue(name, value)
+
     def note(self, key: str, text: str) -> None:
         """Explain, for the scorecard, why the result ``key`` differs from the paper."""
         self.results.setdefault("notes", {})[key] = text

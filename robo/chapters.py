@@ -163,6 +163,16 @@ EXAMPLE_WORLDS = (
 )
 
 
+def _recovered_tie_rule() -> str:
+    from .recover import load
+    return load().tie_rule
+
+
+# The tie rule of a deterministic pi*: by default the one chosen on the evidence of the recovered figures.
+TIE_RULE = Parameter("tie_rule", _recovered_tie_rule(), _choice(TIE_RULES),
+                     "which optimal action a deterministic π* takes (default: chosen on the recovered figures' evidence)")
+
+
 def example_worlds() -> dict:
     """B1, B2 and B3 of Fig. 3 as the chapters use them by default, by name."""
     return {p.name.upper(): World.parse(p.default.split()) for p in EXAMPLE_WORLDS if p.name != "fig2"}
@@ -195,12 +205,15 @@ CHAPTERS = (
         Parameter("pose", "2,4,N", _pose, "the robot's pose in the Fig. 1 drawing"),
         Parameter("world", "2,5 5,2", _cells, "world whose states and transitions are listed"),
     )),
-    ChapterSpec("utility", "Utility of a policy (Sect. 4, Example 1)", SETTINGS + _pick("fig2")),
+    ChapterSpec("utility", "Utility of a policy (Sect. 4, Example 1)", SETTINGS + _pick("fig2") + (
+        Parameter("n_policies", 300, _integer(1), "random stochastic policies drawn to compare with the optimal one"),
+        Parameter("seed", 0, _integer(0), "seed of the random stochastic policies"),
+    )),
     ChapterSpec("extension", "The state action space and extension (Sect. 5, Examples 2-3)",
-                SETTINGS + _pick("b1", "b2", "b3")),
+                SETTINGS + _pick("b1", "b2", "b3") + (TIE_RULE,)),
     ChapterSpec("optimal-actions", "Random optimal policies (Sect. 6, Example 4)", SETTINGS + _pick("b1", "b2", "b3") + (
         Parameter("comparison_family", "one-block", _family, f"family to compare the policies over ({FAMILY_HELP})"),
-        Parameter("tie_rule", "first", _choice(TIE_RULES), "which optimal action a deterministic π* takes"),
+        TIE_RULE,
     )),
     ChapterSpec("how-many-blocks", "How many blocks? (Sect. 9.1)", SETTINGS + (
         Parameter("max_blocks", 10, _integer(1, SIZE * SIZE - 1), "worlds have 1..max_blocks blocks"),

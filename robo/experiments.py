@@ -299,3 +299,91 @@ def family_weighting_variants(family: Family, options: SimulatorOptions = DEFAUL
                          "utility_max": u[hi], "best_states": int(sub.n_states[hi]),
                          "utility_min": u[lo], "worst_states": int(sub.n_states[lo])})
     return pd.DataFrame(rows)
+
+
+# --- Chapter summaries: the numbers and verdicts the pages glue ------------------------------------
+
+def pose_reading(world: World, pose: int, sensor_range: int = 5) -> tuple[int, ...]:
+    """The four sensor readings (forward, left, right, back) of the robot at ``pose`` in ``world``."""
+    from .blockworld import occupancies, sensor_readings
+    return tuple(int(x) for x in sensor_readings(occupancies([world]), sensor_range)[0, pose])
+
+
+def reading_of(state: int, sensor_range: int = 5) -> tuple[int, ...]:
+    """The reading a state number stands for."""
+    return tuple(int(x) for x in decode(state, sensor_range))
+
+
+def reward_shares(world: World, options: SimulatorOptions = DEFAULT_OPTIONS,
+                  reward: RewardFunction = DEFAULT_REWARD) -> dict:
+    """The shares of the (pose, action) pairs of ``world`` that earn +1 and -1: ``share_plus``, ``share_minus``."""
+    obs = observe([world], options, reward)
+    r = obs.reward[0][obs.pose_state[0] >= 0]
+    return {"share_plus": float(np.mean(r == 1)), "share_minus": float(np.mean(r == -1))}
+
+
+def random_policies_summary(utilities: np.ndarray, optimal: float, gamma: float = GAMMA) -> dict:
+    """How random stochastic policies' utilities compare with the optimal utility and the bound 1/(1-γ).
+
+    ``best_vs_optimal`` is "below" (or "not below") V(π*); ``within_bound`` says whether every one
+    lies within ±1/(1-γ).
+    """
+    u = np.asarray(utilities, float)
+    bound = 1 / (1 - gamma)
+    return {"n_policies": int(u.size), "best_random_policy": float(u.max()), "bound": bound,
+            "best_vs_optimal": "below" if u.max() <= optimal + 1e-9 else "not below",
+            "within_bound": "every one lies within" if np.all(np.abs(u) <= bound) else "not every one lies within"}
+
+
+# The columns of example_tables' tables, as the scorecard's keys name them ("table1_B2_pi1", ...)
+EXAMPLE_COLUMNS = {"table1": {"pi_1*": "pi1", "pi_i*": "own", "pi_i^rand": "rand"},
+                   "table2": {"pi_1^rand*": "pi1", "pi_i*": "own", "pi_i^rand": "rand"},
+                   "example3": {"pi_2*": "pi2", "pi_0*": "pi0", "pi_i^rand": "rand"}}
+# What the paper says of Example 3 ("the optimal policy for B2 remains optimal in B0, but not viceversa")
+# and of Table (2) against Table (1) ("performs better in B3 and slightly worse in B2"): the sign of the change.
+PAPER_EXAMPLE3 = {"b2_optimal_in_b0": True, "b0_optimal_in_b2": False}
+PAPER_TABLE2_CHANGE = {"B2": -1, "B3": 1}
+
+
+def example_results(tables: dict, name: str) -> dict:
+    """Every cell of ``tables[name]`` (from :func:`example_tables`) by its scorecard key, e.g. ``table1_B2_pi1``."""
+    columns = EXAMPLE_COLUMNS[name]
+    return {f"{name}_{world}_{columns[c]}": float(v) for world, row in tables[name].iterrows()
+            for c, v in row.items()}
+
+
+def unknown_shares(worlds: dict, table1: pd.DataFrame, options: SimulatorOptions = DEFAULT_OPTIONS,
+                   reward: RewardFunction = DEFAULT_REWARD) -> dict:
+    """For B2 and B3: the share of their states unknown to B1 (``unknown_b2``) and the share of their optimal
+    utility that B1's extended optimal policy keeps (``share_b2``)."""
+    known = set(realize(worlds["B1"], options, reward).states.tolist())
+    out = {}
+    for name in ("B2", "B3"):
+        states = realize(worlds[name], options, reward).states
+        out[f"unknown_{name.lower()}"] = float(np.mean([s not in known for s in states]))
+        out[f"share_{name.lower()}"] = float(table1.loc[name, "pi_1*"] / table1.loc[name, "pi_i*"])
+    return out
+
+
+def example3_claims(tables: dict) -> dict:
+    """Example 3's two claims, ours: ``b2_in_b0`` and ``b0_in_b2`` ("yes"/"no"), and ``claims_agreement``."""
+    ours = {k: tables[k] for k in PAPER_EXAMPLE3}
+    same = ours == PAPER_EXAMPLE3
+    return {"b2_in_b0": "yes" if ours["b2_optimal_in_b0"] else "no",
+            "b0_in_b2": "yes" if ours["b0_optimal_in_b2"] else "no",
+            "claims_agreement": "as the paper finds" if same else "unlike the paper, which finds yes and no"}
+
+
+def table2_changes(tables: dict) -> dict:
+    """π1^rand* against π1* in B2 and B3 (``diff_b2``, ``diff_b3``) and whether the signs are the paper's."""
+    diff = tables["table2"]["pi_1^rand*"] - tables["table1"]["pi_1*"]
+    same = all(np.sign(diff[w]) == s for w, s in PAPER_TABLE2_CHANGE.items())
+    return {"diff_b2": float(diff["B2"]), "diff_b3": float(diff["B3"]),
+            "diff_agreement": "the same signs as the paper's" if same else "not the signs of the paper's"}
+
+
+def comparison_summary(table: pd.DataFrame) -> dict:
+    """:func:`policy_comparison` in a few numbers: worlds, mean gain of π^rand* over π*, share better, mean |A*|."""
+    gain = table.random_optimal - table.deterministic
+    return {"n_worlds": len(table), "mean_gain": float(gain.mean()), "share_better": float(np.mean(gain > 1e-9)),
+            "mean_optimal_actions": float(table.optimal_actions.mean())}

@@ -124,3 +124,50 @@ def matrix(values, ax=None, title: str | None = None, xlabel: str = "", ylabel: 
 
 
 HEADING_NAMES = dict(zip(HEADINGS, ("north", "east", "south", "west")))
+
+
+def transition_matrices(P, actions=("forward", "left", "right")):
+    """One heat map of P(s' | a, s) per action, side by side; ``P`` has shape ``(A, n, n)``. Returns the Figure."""
+    fig, axes = plt.subplots(1, len(actions), figsize=(4 * len(actions), 3.6))
+    for a, ax in enumerate(np.atleast_1d(axes)):
+        matrix(P[a], ax, title=f"P(s' | {actions[a]}, s)", xlabel="s'", ylabel="s")
+    return fig
+
+
+def utility_histogram(utilities, marks: dict | None = None, ax=None, label: str = "random stochastic policies"):
+    """A histogram of utilities, with a vertical line at each of ``marks`` (label -> utility)."""
+    ax = _axes(ax, (6, 3.2))
+    ax.hist(utilities, bins=30, color="#3b6ea5", alpha=0.8, label=label)
+    for (name, value), style in zip((marks or {}).items(), ({"color": "0.3", "ls": "--"}, {"color": "#c0392b"},
+                                                             {"color": "#e67e22", "ls": ":"})):
+        ax.axvline(value, label=name, **style)
+    ax.set_xlabel("utility V(π)")
+    ax.legend(fontsize=8)
+    return ax
+
+
+def policy_comparison(table, tie_rule: str, ax=None):
+    """V_E of each world's random optimal policy against its deterministic one (``tie_rule``), with the diagonal."""
+    ax = _axes(ax, (5, 4))
+    ax.scatter(table.deterministic, table.random_optimal, s=12, color="#3b6ea5")
+    values = np.concatenate([table.deterministic, table.random_optimal])
+    ax.plot([values.min(), values.max()], [values.min(), values.max()], color="0.5", lw=0.8)
+    ax.set_xlabel(f"V_E of a deterministic optimal policy (tie rule {tie_rule})")
+    ax.set_ylabel("V_E of the random optimal policy")
+    return ax
+
+
+def tie_breaking(samples: dict, cross):
+    """One histogram per number of the scores of random tie-breakings (key -> array), the printed value marked.
+
+    ``cross`` names and prints each number: rows with ``key``, ``number`` and ``published``
+    (:func:`robo.recover.cross_table`). Returns the Figure.
+    """
+    rows = cross.set_index("key")
+    fig, axes = plt.subplots(1, len(samples), figsize=(5 * len(samples), 3.2), squeeze=False)
+    for ax, (key, scores) in zip(axes[0], samples.items()):
+        ax.hist(scores, bins=40, color="#3b6ea5")
+        ax.axvline(rows.loc[key, "published"], color="#c0392b", label="printed")
+        ax.set_xlabel(f"{rows.loc[key, 'number']}, ties broken at random")
+        ax.legend(fontsize=8)
+    return fig

@@ -17,6 +17,7 @@ import pandas as pd
 from . import paths
 
 STATUSES = ("exact", "close", "differs", "not-reproducible")
+SHOWN_DECIMALS = 3  # the scorecard page rounds reproduced values to this; book/scorecard.csv does not
 FIG1_READING = (4, 2, 5, 0)  # the example reading of Fig. 1's caption
 SECT_9_1 = {"max_blocks": 10, "worlds_per_count": 10}  # the setup of Sect. 9.1: one to ten blocks, ten worlds each
 
@@ -98,34 +99,128 @@ def status(published: float, reproduced, decimals: int, close: float) -> str:
     return "differs"
 
 
+def published(key: str) -> Published:
+    """The published number the scorecard files under ``key``."""
+    for p in PUBLISHED:
+        if p.key == key:
+            return p
+    raise ValueError(f"no published number has key {key!r}")
+
+
+def join_and(words) -> str:
+    """``['a', 'b', 'c']`` -> ``'a, b and c'``."""
+    words = list(words)
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
+
+
+def agreement(values: dict, keys=None) -> str:
+    """A verdict for prose: whether ``values`` (by scorecard key) equal the paper's at the printed precision.
+
+    ``keys`` picks and orders the values to judge (default: all). Uses :func:`status`, as the scorecard does.
+    """
+    pubs = [published(k) for k in (values if keys is None else keys)]
+    printed = join_and(f"{p.value:.{p.decimals}f}" for p in pubs)
+    off = [p for p in pubs if status(p.value, values[p.key], p.decimals, 0.0) != "exact"]
+    if not off:
+        return f"equal at the printed precision to the paper's {printed}"
+    gaps = "; ".join(f"{p.quantity} is off by {abs(values[p.key] - p.value):.{p.decimals}f}" for p in off)
+    return f"not equal at the printed precision to the paper's {printed} ({gaps})"
+
+
+def lost_worlds(p: Published, chapter: dict) -> list[str]:
+    """The lost worlds ``p`` rests on that the chapter did not use a reconstruction of."""
+    return [w for w in p.needs if not chapter.get(f"{w}_reconstructed", False)]
+
+
+def _chapter_results(results: dict, stem: str) -> dict:
+    if stem not in results:
+        raise ValueError(f"scorecard: chapter {stem} has no results file; run `robo reproduce --only {stem}`")
+    return results[stem]
+
+
+def non_default_runs(results: dict) -> dict:
+    """For each chapter of the scorecard run with other parameters than its defaults, a note such as
+    ``"run with gamma=0.9 (default 0.95)"``, by stem."""
+    from .chapters import chapter as chapter_spec
+    out = {}
+    for stem in dict.fromkeys(p.stem for p in PUBLISHED):
+        recorded = _chapter_results(results, stem).get("parameters")
+        if recorded is None:
+            raise ValueError(f"scorecard: chapter {stem}'s results file records no parameters")
+        changed = [f"{q.name}={recorded[q.name]} (default {q.default})" for q in chapter_spec(stem).parameters
+                   if q.name in recorded and recorded[q.name] != q.check(q.default)]
+        if changed:
+            out[stem] = "run with " + ", ".join(changed)
+    return out
+
+
 def scorecard(results: dict | None = None, close: float = 0.01) -> pd.DataFrame:
     """One row per published number: section, quantity, published, reproduced, abs_diff, status, note.
 
     A chapter explains a difference in its results file, under ``notes`` by key,
     and says which lost worlds it used reconstructions of (``<world>_reconstructed``).
     A number resting on a lost world that was not reconstructed is
-    ``not-reproducible``, whatever value the chapter computed for it.
+    ``not-reproducible``, whatever value the chapter computed for it; any other
+    number a chapter did not record is an error (ValueError), as is a missing
+    results file. A row from a chapter run with non-default parameters says so in its note.
     """
     results = load_results() if results is None else results
+    runs = non_default_runs(results)
     rows = []
     for p in PUBLISHED:
-        chapter = results.get(p.stem, {})
+        chapter = _chapter_results(results, p.stem)
         value = chapter.get(p.key)
-        missing = [w for w in p.needs if not chapter.get(f"{w}_reconstructed", False)]
-        note = chapter.get("notes", {}).get(p.key, "")
+        missing = lost_worlds(p, chapter)
+        notes = [runs.get(p.stem, ""), chapter.get("notes", {}).get(p.key, "")]
         if missing:
             lost = ", ".join(f"{w} ({FIGURE_OF[w]})" for w in missing)
-            value, note = None, f"needs the lost world {lost}, not reconstructed" + (f"; {note}" if note else "")
+            value = None
+            notes.insert(1, f"needs the lost world {lost}, not reconstructed")
+        elif value is None:
+            raise ValueError(f"scorecard: chapter {p.stem} recorded no result {p.key!r}; "
+                             f"run `robo reproduce --only {p.stem}`")
         elif p.needs:
-            note = "with a reconstruction of the lost world consistent with the paper" + (f"; {note}" if note else "")
-        if value is None and not p.needs:
-            note = note or f"missing: run the {p.stem} chapter"
-        s = status(p.value, value, p.decimals, close)
+            notes.insert(1, "with a reconstruction of the lost world consistent with the paper")
         rows.append({"section": p.section, "quantity": p.quantity, "published": p.value,
                      "reproduced": np.nan if value is None else float(value),
                      "abs_diff": np.nan if value is None else abs(float(value) - p.value),
-                     "status": s, "note": note})
+                     "status": status(p.value, value, p.decimals, close), "note": "; ".join(n for n in notes if n)})
     return pd.DataFrame(rows)
+
+
+def stand_ins(results: dict | None = None) -> dict:
+    """The rows ``not-reproducible`` for a lost world although the chapter computed a value with a world in
+    its place: the value by key (the note shows it)."""
+    results = load_results() if results is None else results
+    out = {}
+    for p in PUBLISHED:
+        chapter = _chapter_results(results, p.stem)
+        if lost_worlds(p, chapter) and isinstance(chapter.get(p.key), (int, float)):
+            out[p.key] = chapter[p.key]
+    return out
+
+
+def summary(table: pd.DataFrame, results: dict | None = None) -> dict:
+    """What the scorecard page glues: the totals by status, and sentences on non-default runs and stand-ins."""
+    results = load_results() if results is None else results
+    out = {"n_numbers": len(table)}
+    for s, count in zip(STATUSES, totals(table)["count"]):
+        out[f"n_{s.replace('-', '_')}"] = count
+    runs = non_default_runs(results)
+    n_runs = sum(p.stem in runs for p in PUBLISHED)
+    out["n_non_default"] = n_runs
+    out["non_default"] = ("Every row comes from a chapter run with its default parameters." if not runs else
+                          f"{n_runs} of the rows come from chapters run with other parameters than their defaults, "
+                          f"and their notes say so: " + "; ".join(f"{k}, {v}" for k, v in runs.items()) + ".")
+    held = stand_ins(results)
+    worlds = sorted({w for p in PUBLISHED if p.key in held for w in lost_worlds(p, results[p.stem])})
+    out["n_stand_in"] = len(held)
+    out["stand_in"] = ("No row rests on a lost world that was not reconstructed." if not held else
+                       f"{len(held)} rows rest on {join_and(f'{w} ({FIGURE_OF[w]})' for w in worlds)}, not reconstructed: "
+                       "they stay not-reproducible, and each one's note gives the value computed with the world used "
+                       "in its place (by default the closest candidate the search found; the recovered-figures "
+                       "chapter shows its residuals and the search's budget).")
+    return out
 
 
 def totals(table: pd.DataFrame) -> pd.DataFrame:

@@ -75,6 +75,10 @@ def test_rerun_with_an_override_recomputes_that_chapter(small_book):
     assert results["utility_max"] == pytest.approx(expected.utility.max(), abs=1e-9)
     assert results["utility_min"] == pytest.approx(expected.utility.min(), abs=1e-9)
     assert round(results["utility_max"], 3) != 14.873
+    import pandas as pd
+    table = pd.read_csv(small_book / "book" / "scorecard.csv")  # the scorecard ran after, and says so
+    assert table[table.section == "9.2"].note.str.startswith("run with gamma=0.9 (default 0.95)").all()
+    assert not table[table.section == "9.3"].note.fillna("").str.contains("gamma").any()
 
 
 @pytest.mark.parametrize("args, message", [
@@ -102,3 +106,21 @@ def test_a_bad_parameter_inside_papermill_fails_with_a_one_line_message(tmp_path
                                    parameters={"gamma": 2.0}, kernel_name="python3", progress_bar=False, cwd=str(tmp_path))
     assert err.value.ename == "ValueError" and "gamma must be in [0, 1)" in err.value.evalue
     assert "\n" not in err.value.evalue
+
+
+def test_the_tie_rule_defaults_to_the_stored_evidence():
+    from robo.chapters import chapter
+    from robo.recover import load
+    for stem in ("extension", "optimal-actions"):
+        assert chapter(stem).parameter("tie_rule").default == load().tie_rule
+
+
+def test_scorecard_page_links_the_unrounded_csv_and_counts_its_stand_ins(small_book):
+    import pandas as pd
+    html = (small_book / "_build" / "html" / "book" / "scorecard.html").read_text()
+    assert "_downloads" in html and "scorecard.csv" in html
+    table = pd.read_csv(small_book / "book" / "scorecard.csv")
+    results = json.loads((small_book / "book" / "results" / "scorecard.json").read_text())
+    held = table[(table.status == "not-reproducible") & table.note.str.contains("in place of")]
+    assert results["n_stand_in"] == len(held) and results["n_not_reproducible"] == (table.status == "not-reproducible").sum()
+    assert results["stand_in"].startswith(f"{len(held)} rows rest on")

@@ -27,3 +27,82 @@ def test_best_by_blocks_puts_each_familys_best_over_the_target():
     assert out.blocks[0] == best_one.blocks and out.n_states[0] == best_one.n_states
     assert abs(out.utility[0] - generalize(World(best_one.blocks), TARGET)) < 1e-9
     assert out.utility[1] == table.utility[0] and out.blocks[1] == table.blocks[0]
+
+
+# --- The chapters' summaries ---------------------------------------------------------------------
+
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+from robo.blockworld import decode  # noqa: E402
+from robo.chapters import example_worlds, pose_number  # noqa: E402
+from robo.experiments import (comparison_summary, example3_claims, example_results, example_tables,  # noqa: E402
+                              pose_reading, random_policies_summary, reading_of, reward_shares, table2_changes,
+                              unknown_shares)
+from robo.rewards import RewardFunction  # noqa: E402
+from robo.scorecard import PUBLISHED  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tables():
+    return example_tables({"B0": World(), **example_worlds()})
+
+
+def test_pose_reading_counts_the_free_cells_to_each_obstacle():
+    world = World.parse("0,4 2,0 2,5".split())
+    # at (2,4) facing north: one free cell to a block ahead, three to the left, none to the right; none behind in range
+    assert pose_reading(world, pose_number("2,4,N"), 5) == (4, 2, 5, 0)
+    assert pose_reading(world, pose_number("2,4,N"), 4) == (3, 1, 4, 0)
+    assert reading_of(1234, 5) == tuple(decode(1234, 5))
+
+
+def test_reward_shares_are_shares_and_grow_with_far():
+    world = World.parse("2,5 5,2".split())
+    near, far = reward_shares(world, reward=RewardFunction(far=1)), reward_shares(world, reward=RewardFunction(far=4))
+    for s in (near, far):
+        assert 0 <= s["share_plus"] and 0 <= s["share_minus"] and s["share_plus"] + s["share_minus"] <= 1
+    assert far["share_plus"] > near["share_plus"]
+
+
+def test_random_policies_summary_compares_with_the_optimum_and_the_bound():
+    out = random_policies_summary(np.array([-3.0, 1.5]), optimal=2.0, gamma=0.9)
+    assert out == {"n_policies": 2, "best_random_policy": 1.5, "bound": pytest.approx(10.0),
+                   "best_vs_optimal": "below", "within_bound": "every one lies within"}
+    out = random_policies_summary(np.array([-11.0, 2.5]), optimal=2.0, gamma=0.9)
+    assert out["best_vs_optimal"] == "not below" and out["within_bound"] == "not every one lies within"
+
+
+def test_example_results_carry_the_scorecards_keys(tables):
+    for name, stem in (("table1", "extension"), ("example3", "extension"), ("table2", "optimal-actions")):
+        out = example_results(tables, name)
+        assert set(out) == {p.key for p in PUBLISHED if p.stem == stem and p.key.startswith(name)}
+    assert example_results(tables, "table1")["table1_B3_pi1"] == tables["table1"].loc["B3", "pi_1*"]
+
+
+def test_example3_claims_and_table2_changes_judge_against_the_paper(tables):
+    claims = example3_claims(tables)
+    assert (claims["b2_in_b0"], claims["b0_in_b2"]) == ("yes" if tables["b2_optimal_in_b0"] else "no",
+                                                        "yes" if tables["b0_optimal_in_b2"] else "no")
+    flipped = example3_claims({**tables, "b2_optimal_in_b0": False, "b0_optimal_in_b2": False})
+    assert flipped["claims_agreement"].startswith("unlike the paper") and flipped["b2_in_b0"] == "no"
+    assert example3_claims({**tables, "b2_optimal_in_b0": True, "b0_optimal_in_b2": False})["claims_agreement"] \
+        == "as the paper finds"
+    changes = table2_changes(tables)
+    assert changes["diff_b3"] == tables["table2"].loc["B3", "pi_1^rand*"] - tables["table1"].loc["B3", "pi_1*"]
+    worse = {**tables, "table2": tables["table2"].assign(**{"pi_1^rand*": tables["table1"]["pi_1*"] - 1})}
+    assert table2_changes(worse)["diff_agreement"] == "not the signs of the paper's"
+
+
+def test_unknown_shares_vanish_when_b1_is_b2():
+    worlds = {"B0": World(), **example_worlds()}
+    worlds["B2"] = worlds["B1"]
+    out = unknown_shares(worlds, example_tables(worlds)["table1"])
+    assert out["unknown_b2"] == 0 and out["share_b2"] == pytest.approx(1, abs=1e-5)
+    assert 0 < out["unknown_b3"] <= 1
+
+
+def test_comparison_summary():
+    table = pd.DataFrame({"random_optimal": [1.0, 2.0, 3.0], "deterministic": [1.0, 1.0, 4.0],
+                          "optimal_actions": [1.0, 1.5, 2.0]})
+    assert comparison_summary(table) == {"n_worlds": 3, "mean_gain": 0.0, "share_better": pytest.approx(1 / 3),
+                                         "mean_optimal_actions": 1.5}

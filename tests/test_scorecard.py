@@ -1,0 +1,76 @@
+"""The scorecard: statuses, missing results, non-default runs, stand-ins and the verdicts for prose."""
+import pytest
+
+from robo.chapters import chapter
+from robo.scorecard import PUBLISHED, agreement, published, scorecard, stand_ins, summary
+
+STEMS = tuple(dict.fromkeys(p.stem for p in PUBLISHED))
+
+
+def by_key(table):
+    return table.set_index([[p.stem for p in PUBLISHED], [p.key for p in PUBLISHED]])
+
+
+def results(**changed):
+    """Every chapter's results as if it reproduced every number exactly, with its default parameters."""
+    out = {stem: {"parameters": {q.name: q.check(q.default) for q in chapter(stem).parameters},
+                  **{f"{w}_reconstructed": True for w in ("fig2", "B1", "B2", "B3")}} for stem in STEMS}
+    for p in PUBLISHED:
+        out[p.stem][p.key] = p.value
+    for stem, entries in changed.items():
+        out[stem].update(entries)
+    return out
+
+
+def test_every_number_reproduced_is_exact_with_no_notes():
+    table = scorecard(results())
+    assert len(table) == len(PUBLISHED) and set(table.status) == {"exact"}
+    assert (table.abs_diff == 0).all()
+    assert summary(table, results())["n_non_default"] == 0
+
+
+def test_a_missing_result_is_an_error_naming_chapter_and_key():
+    r = results()
+    del r["one-block"]["utility_max"]
+    with pytest.raises(ValueError, match=r"chapter one-block recorded no result 'utility_max'") as err:
+        scorecard(r)
+    assert "\n" not in str(err.value)
+    del r["two-block"]
+    with pytest.raises(ValueError, match="chapter two-block has no results file"):
+        scorecard(r)
+
+
+def test_a_number_on_a_lost_world_not_reconstructed_is_not_reproducible_with_its_stand_in_in_the_note():
+    r = results(extension={"B1_reconstructed": False, "notes": {"table1_B2_pi1": "with the world used in place of B1: 15.242"}})
+    del r["extension"]["table1_B1_rand"]  # no value at all: still not an error, the world is lost
+    rows = scorecard(r)
+    note = by_key(rows).loc[("extension", "table1_B2_pi1"), "note"]
+    on_b1 = [p for p in PUBLISHED if p.stem == "extension" and "B1" in p.needs]
+    lost = rows[rows.status == "not-reproducible"]
+    assert len(lost) == len(on_b1)
+    assert "15.242" in note and "needs the lost world B1" in note
+    held = stand_ins(r)
+    assert set(held) == {p.key for p in on_b1} - {"table1_B1_rand"}
+    s = summary(rows, r)
+    assert s["n_stand_in"] == len(held) and s["stand_in"].startswith(f"{len(held)} rows rest on B1 (Fig. 3)")
+
+
+def test_rows_from_a_run_with_other_parameters_say_so():
+    r = results(**{"one-block": {"parameters": {**results()["one-block"]["parameters"], "gamma": 0.9},
+                                 "utility_max": 6.9}})
+    table = scorecard(r)
+    ours = table[[p.stem == "one-block" for p in PUBLISHED]]
+    assert ours.note.str.startswith("run with gamma=0.9 (default 0.95)").all()
+    assert not table[[p.stem != "one-block" for p in PUBLISHED]].note.str.contains("run with").any()
+    assert by_key(table).loc[("one-block", "utility_max"), "status"] == "differs"
+    s = summary(table, r)
+    assert s["n_non_default"] == len(ours) and "one-block, run with gamma=0.9" in s["non_default"]
+
+
+def test_agreement_judges_at_the_printed_precision():
+    assert agreement({"example3_B0_pi0": 19.2642, "example3_B0_rand": -4.4733}) == \
+        "equal at the printed precision to the paper's 19.264 and -4.473"
+    off = agreement({"example3_B0_pi0": 19.2642, "example3_B0_rand": -4.4720}, ["example3_B0_rand"])
+    assert off.startswith("not equal at the printed precision to the paper's -4.473") and "off by 0.001" in off
+    with pytest.raises(ValueError, match="no published number has key 'nope'"):
+        published("nope")
