@@ -113,7 +113,9 @@ class Chapter:
         folder = paths.tables(self.stem)
         folder.mkdir(parents=True, exist_ok=True)
         df.to_csv(folder / f"{name}.csv", index=index)
-        display(df)
+        import pandas as pd
+        with pd.option_context("display.max_colwidth", None):  # notes and layouts in full
+            display(df)
         display(Markdown(f"Download: {{download}}`CSV <tables/{self.stem}/{name}.csv>`"))
 
     def _note_stand_ins(self) -> None:

@@ -166,7 +166,8 @@ def tie_breaking(samples: dict, cross):
     rows = cross.set_index("key")
     fig, axes = plt.subplots(1, len(samples), figsize=(5 * len(samples), 3.2), squeeze=False)
     for ax, (key, scores) in zip(axes[0], samples.items()):
-        ax.hist(scores, bins=40, color="#3b6ea5")
+        spread = np.ptp(scores) > 1e-6  # else one bar: round-off alone cannot be split into 40 bins
+        ax.hist(scores, bins=40 if spread else 1, color="#3b6ea5")
         ax.axvline(rows.loc[key, "published"], color="#c0392b", label="printed")
         ax.set_xlabel(f"{rows.loc[key, 'number']}, ties broken at random")
         ax.legend(fontsize=8)

@@ -31,6 +31,6 @@ def test_policy_comparison_scatters_each_world_with_the_diagonal():
 
 def test_tie_breaking_draws_one_panel_per_number_with_the_printed_value():
     cross = pd.DataFrame({"key": ["x", "y"], "number": ["π0* in B2", "π2* in B0"], "published": [9.36, 19.264]})
-    fig = plots.tie_breaking({"x": np.array([9.0, 9.5, 10.0]), "y": np.full(3, 19.264)}, cross)
+    fig = plots.tie_breaking({"x": np.array([9.0, 9.5, 10.0]), "y": 19.264 + np.array([0, 1e-14, 3e-15])}, cross)
     assert [ax.lines[0].get_xdata()[0] for ax in fig.axes] == [9.36, 19.264]
     assert fig.axes[0].get_xlabel().startswith("π0* in B2")
