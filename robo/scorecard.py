@@ -4,7 +4,9 @@ Each entry names the chapter whose results file (``book/results/<stem>.json``)
 holds our value, under which key. Entries that rest on a world whose figure is
 lost (Fig. 2, Fig. 3) are ``not-reproducible`` unless the chapter says the
 world it used is a reconstruction consistent with the paper (key
-``<figure>_reconstructed`` true in the same results file).
+``<figure>_reconstructed`` true in the same results file). Any other number
+missing from its chapter's results is an error, not a status. A row from a
+chapter run with other parameters than its defaults says so in its note.
 """
 from __future__ import annotations
 
