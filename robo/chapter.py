@@ -84,6 +84,11 @@ class Chapter:
         # text is glued as Markdown (use {glue:md}); numbers as themselves (use {glue:text}`name:.3f`)
         glue(name, Markdown(value) if isinstance(value, str) else value, display=display)
 
+    def glue_all(self, values: dict) -> None:
+        """:meth:`glue` each item of ``values`` (a library function's results, by key)."""
+        for name, value in values.items():
+            self.glue(name, value)
+
     def note(self, key: str, text: str) -> None:
         """Explain, for the scorecard, why the result ``key`` differs from the paper."""
         self.results.setdefault("notes", {})[key] = text
@@ -108,7 +113,9 @@ class Chapter:
         folder = paths.tables(self.stem)
         folder.mkdir(parents=True, exist_ok=True)
         df.to_csv(folder / f"{name}.csv", index=index)
-        display(df)
+        import pandas as pd
+        with pd.option_context("display.max_colwidth", None):  # notes and layouts in full
+            display(df)
         display(Markdown(f"Download: {{download}}`CSV <tables/{self.stem}/{name}.csv>`"))
 
     def _note_stand_ins(self) -> None:
