@@ -35,7 +35,11 @@ def parse_value(text: str):
 
 
 def plan(only=None, overrides=None) -> list[tuple[str, dict]]:
-    """The chapters to run, each with its checked parameter overrides. Raises ValueError on bad input."""
+    """The chapters to run, each with its checked parameter overrides. Raises ValueError on bad input.
+
+    The scorecard and the landing page read every chapter's results, so they always run last, and a
+    chapter that has no results yet runs too, with its defaults (overrides reach only the chosen ones).
+    """
     overrides = dict(overrides or {})
     stems = [c.stem for c in CHAPTERS]
     chosen = list(dict.fromkeys(only)) if only else stems
@@ -45,15 +49,14 @@ def plan(only=None, overrides=None) -> list[tuple[str, dict]]:
         if not any(name in c.defaults for c in CHAPTERS if c.stem in chosen):
             declared = sorted({p for c in CHAPTERS if c.stem in chosen for p in c.defaults})
             raise ValueError(f"no chosen chapter declares parameter {name!r}; they declare: {', '.join(declared)}")
-    for last in ("scorecard", "intro"):  # they read every results file
-        if last not in chosen:
-            chosen.append(last)
+    missing = [s for s in stems if s not in chosen and not paths.results(s).exists()]
+    last = [s for s in ("scorecard", "intro") if s not in chosen]
     out = []
-    for stem in sorted(chosen, key=stems.index):
+    for stem in sorted(dict.fromkeys(chosen + missing + last), key=stems.index):
         spec = chapter_spec(stem)
         params = {}
         for name, value in overrides.items():
-            if name in spec.defaults:
+            if name in spec.defaults and stem in chosen:
                 params[name] = spec.parameter(name).check(parse_value(value) if isinstance(value, str) else value)
         out.append((stem, params))
     return out
