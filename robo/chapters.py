@@ -231,6 +231,9 @@ CHAPTERS = (
         Parameter("epsilon_fraction", 0.5, _fraction_closed, "share of the steps over which exploration decays"),
         Parameter("tolerance", 0.0, _nonnegative, "learned actions within this of the best count as tied"),
         Parameter("dynamics", "realization", _choice(("realization", "pose")), "how the simulator is sampled"),
+        Parameter("checkpoints", 20, _integer(1), "exact evaluations along each learning curve"),
+        Parameter("fraction", 0.95, _positive_fraction, "share of V(pi*) a learner must reach (steps to reach)"),
+        Parameter("band", 0.95, _positive_fraction, "confidence level of the learning curves' band"),
     )),
     ChapterSpec("predictors", "Predicting a good training world (beyond the paper)", SETTINGS + (
         Parameter("three_block_sample", 200, _integer(10), "random three-block worlds in the sample family"),

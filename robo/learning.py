@@ -51,7 +51,9 @@ needed twice as many steps in B3.
 Run sizes. ``CHAPTER`` (the defaults of :func:`study`: 200,000 steps per
 learner, 5 seeds per world, 65 learners) is the book's ``learning`` chapter
 and runs in under a minute on 2 cores; ``FULL`` (``study(**FULL)``: 10^6
-steps, 20 seeds, 260 learners) is the documented full run, about 12 minutes.
+steps, 20 seeds, 260 learners, 40 checkpoints) is the documented full run,
+:func:`full_command` its command line and :func:`cost_estimate` bounds its
+cost from a smaller run's.
 Most worlds need a few thousand steps to reach 95% of V(pi*) (median of 20
 seeds: empty world 200, B2 800, B1 3,700, B3 4,200), but the best one-block
 world for generalizing, block at (1, 3), has action gaps as small as 0.02:
@@ -77,6 +79,7 @@ from .realization import observe, realize
 from .rewards import RewardFunction
 from .sampling import EPISODE_STEPS, Sampler, check_dynamics, sampler
 
+BAND = 0.95  # the default confidence level of the learning curves' band
 CHUNK = 2048  # steps of uniforms each learner draws at a time (part of what a seed means)
 # B1, B2, B3 of Fig. 3, as the book's other chapters have them (robo.chapters.EXAMPLE_WORLDS).
 STAND_INS = chapters.example_worlds()
@@ -534,10 +537,20 @@ class Study:
     learners: int
     env_steps: int
     seconds: float
+    settings: QLearningSettings = CHAPTER["settings"]
 
     @property
     def steps_per_second(self) -> float:
         return self.env_steps / self.seconds
+
+
+def study_pairs(curve_worlds: Mapping[str, World] | None = None, transfer_worlds: Mapping[str, World] = STAND_INS,
+                family: Family | str = "one-block", seeds: Sequence[int] = CHAPTER["seeds"],
+                rank_seeds: Sequence[int] = CHAPTER["rank_seeds"], by_class: bool = True) -> list[tuple[World, int]]:
+    """The distinct (world, seed) learners :func:`study` runs with these arguments, in its order."""
+    curve_worlds = {"empty": World(), **STAND_INS} if curve_worlds is None else curve_worlds
+    return list(dict.fromkeys(_curves_pairs(curve_worlds, seeds) + _curves_pairs(transfer_worlds, seeds)
+                              + _rank_pairs(_family(family), rank_seeds, by_class)))
 
 
 def study(curve_worlds: Mapping[str, World] | None = None, transfer_worlds: Mapping[str, World] = STAND_INS,
@@ -554,14 +567,123 @@ def study(curve_worlds: Mapping[str, World] | None = None, transfer_worlds: Mapp
     start = time.perf_counter()
     curve_worlds = {"empty": World(), **STAND_INS} if curve_worlds is None else curve_worlds
     family, seeds, rank_seeds = _family(family), _check_seeds(seeds), _check_seeds(rank_seeds)
-    pairs = list(dict.fromkeys(_curves_pairs(curve_worlds, seeds) + _curves_pairs(transfer_worlds, seeds)
-                               + _rank_pairs(family, rank_seeds, by_class)))
+    pairs = study_pairs(curve_worlds, transfer_worlds, family, seeds, rank_seeds, by_class)
     results = learn_pairs(pairs, settings, options, reward, gamma)
     found = {(r.world, r.seed): r for r in results}
     return Study(_curves_table(found, curve_worlds, seeds, options, reward, gamma),
                  _transfer_table(found, transfer_worlds, seeds, options, reward, gamma, tolerance),
                  _rank_table(found, family, rank_seeds, options, reward, gamma, ties, tolerance, by_class),
-                 len(results), len(results) * settings.steps, time.perf_counter() - start)
+                 len(results), len(results) * settings.steps, time.perf_counter() - start, settings)
+
+
+# --- The full run: its command and its cost ----------------------------------------------------
+
+def run_parameters(run: Mapping = CHAPTER) -> dict:
+    """The ``learning`` chapter's parameters that make ``study(**run)`` (seeds are ``range(n)``)."""
+    s = run["settings"]
+    seeds, rank_seeds = tuple(run["seeds"]), tuple(run["rank_seeds"])
+    if seeds != tuple(range(len(seeds))) or rank_seeds != tuple(range(len(rank_seeds))):
+        raise ValueError("a chapter run's seeds are 0..n-1")
+    return {"steps": s.steps, "seeds": len(seeds), "rank_seeds": len(rank_seeds), "alpha": s.alpha,
+            "omega": s.omega, "epsilon_start": s.epsilon_start, "epsilon_end": s.epsilon_end,
+            "epsilon_fraction": s.epsilon_fraction, "checkpoints": s.checkpoints, "dynamics": s.dynamics}
+
+
+def full_command(run: Mapping = FULL) -> str:
+    """The command line that runs the ``learning`` chapter as ``study(**run)``: the parameters that differ from CHAPTER."""
+    default = run_parameters(CHAPTER)
+    changed = [f"-p {k} {v}" for k, v in run_parameters(run).items() if v != default[k]]
+    return " ".join(["robo reproduce --only learning", *changed])
+
+
+def cost_estimate(done: Study, run: Mapping = FULL, **where) -> tuple[float, float]:
+    """Bounds ``(low, high)`` on the seconds of ``study(**run, **where)``, extrapolated from ``done``'s cost.
+
+    ``where`` are the worlds and family of :func:`study_pairs` (as ``done``
+    ran). The learners run side by side, one vectorized step at a time, so a
+    step costs between the same (fixed overhead) and proportionally more
+    (per learner) with more learners; an exact evaluation at a checkpoint
+    costs in proportion to the learners. Low: the cost scaled by the steps
+    (or by the checkpoint evaluations, if fewer); high: by the steps times
+    the learners (or by the evaluations, if more).
+    """
+    learners = len(study_pairs(seeds=run["seeds"], rank_seeds=run["rank_seeds"], **where))
+    s, t = done.settings, run["settings"]
+    steps, per_learner = t.steps / s.steps, learners / done.learners
+    evaluations = t.checkpoint_steps.size * learners / (s.checkpoint_steps.size * done.learners)
+    return done.seconds * min(steps, evaluations), done.seconds * max(steps * per_learner, evaluations)
+
+
+# --- Verdicts ------------------------------------------------------------------------------------
+
+def _half_width(sd, n: int, level: float) -> float:
+    from scipy.stats import t
+    return float(sd * t.ppf(0.5 + level / 2, n - 1) / np.sqrt(n))
+
+
+def example2_verdict(table: pd.DataFrame, seeds: int, level: float = 0.95) -> dict:
+    """Example 2 with learned policies, in words: :func:`transfer`'s table (its first row B_1).
+
+    For each other world, whether the mean utility of the policy learned in
+    B_1 is above, below or within the ``level`` confidence interval (Student
+    t over ``seeds`` learners) of V_i(pi_1^{rand*}) is compared; and its share
+    of the world's optimal utility (the paper: "relatively well in B_2 and
+    bad in B_3"). Returns ``sentence`` and, per world ``w``, ``share_w``.
+    """
+    _columns(table, {"world", "learned", "learned_sd", "random_optimal", "optimal", "own_learned"})
+    _number("seeds", seeds, 2, None, integer=True)
+    _number("level", level, 0, 1, lo_open=True, hi_open=True)
+    out, parts = {}, []
+    for row in table.iloc[1:].itertuples():
+        half = _half_width(row.learned_sd, seeds, level)
+        if abs(row.learned - row.random_optimal) <= half:
+            how = "agrees with"
+        else:
+            how = "is above" if row.learned > row.random_optimal else "is below"
+        share = row.learned / row.optimal
+        out[f"share_{row.world}"] = share
+        parts.append(f"in {row.world} its mean {row.learned:.3f} ± {half:.3f} {how} π₁^rand*'s "
+                     f"{row.random_optimal:.3f} and keeps {share:.0%} of {row.world}'s V(π*)")
+    gap = float((table.optimal - table.own_learned).max())
+    out["own_gap"] = gap
+    out["sentence"] = (f"At the {level:.0%} level, " + "; ".join(parts)
+                       + f". Each world's own learned policy comes within {gap:.3f} of its V(π*).")
+    return out
+
+
+def ranking_verdict(table: pd.DataFrame) -> dict:
+    """Does the best class of training worlds survive learning? From :func:`rank_learned`'s table.
+
+    The best class is every world tied at the top by value iteration (within
+    1e-9); ``k`` its size. Returns :func:`agreement` with that ``k`` (how many
+    of the k best by learning are in it: ``top_k_overlap``), plus
+    ``best_by_learning_rank``, the value-iteration rank of the best world by
+    learning, ``best_class_rank``, the best learned rank of a world of the
+    best class, and ``sentence``.
+    """
+    _columns(table, {"value_iteration", "learned", "blocks"})
+    vi, le = table.value_iteration.to_numpy(), table.learned.to_numpy()
+    best = vi >= vi.max() - 1e-9
+    out = agreement(table, k=int(best.sum()))
+    from scipy.stats import rankdata
+    rank_vi, rank_le = rankdata(-vi, method="min"), rankdata(-le, method="min")
+    top = int(np.argmax(le))
+    out["best_by_learning_rank"] = int(rank_vi[top])
+    out["best_class_rank"] = int(rank_le[best].min())
+    cells = ", ".join(f"({r}, {c})" for r, c in table.blocks.iloc[int(np.flatnonzero(best)[0])])
+    k, kept = out["k"], out["top_k_overlap"]
+    if kept == k:
+        verdict = (f"The best class survives: the {k} best training worlds by learning are exactly the {k} worlds "
+                   f"that value iteration ranks first (blocks at {cells} and its images).")
+    elif best[top]:
+        verdict = (f"The best world by learning is in the class value iteration ranks first (blocks at {cells} and "
+                   f"its images), but only {kept} of the {k} best by learning are.")
+    else:
+        verdict = (f"The best class does not survive: the best world by learning ranks {out['best_by_learning_rank']} "
+                   f"by value iteration, and the worlds value iteration ranks first (blocks at {cells} and its "
+                   f"images) rank {out['best_class_rank']} at best by learning.")
+    out["sentence"] = verdict
+    return out
 
 
 def agreement(table: pd.DataFrame, k: int = 8) -> dict:
@@ -606,15 +728,16 @@ def _axes(ax):
     return ax
 
 
-def plot_learning_curves(curves: pd.DataFrame, ax=None):
-    """Utility against steps (log scale, from step 100): the mean over seeds, a band from the lowest
-    to the highest seed, and V(pi*) dashed."""
+def plot_learning_curves(curves: pd.DataFrame, ax=None, band: float = BAND):
+    """Utility against steps (log scale, from step 100): the mean over seeds with its ``band`` confidence
+    band (Student t, :func:`robo.plots.confidence_band`), and V(pi*) dashed."""
+    from .plots import confidence_band
     _columns(curves, {"world", "step", "utility", "optimal"})
     ax = _axes(ax)
     for name, g in curves[curves.step > 0].groupby("world", sort=False):
-        stats_ = g.groupby("step").utility.agg(["mean", "min", "max"])
-        (line,) = ax.plot(stats_.index, stats_["mean"], label=str(name))
-        ax.fill_between(stats_.index, stats_["min"], stats_["max"], color=line.get_color(), alpha=0.2, lw=0)
+        mean, lo, hi = confidence_band(g.groupby("step").utility, band)
+        (line,) = ax.plot(mean.index, mean, label=str(name))
+        ax.fill_between(mean.index, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
         ax.axhline(g.optimal.iloc[0], color=line.get_color(), ls="--", lw=0.8)
     ax.set_xscale("log")
     ax.set_xlabel("steps of experience")
@@ -650,6 +773,7 @@ def plot_checkerboard(table: pd.DataFrame, column: str = "learned", ax=None):
     return ax
 
 
-__all__ = ["CHAPTER", "FULL", "STAND_INS", "LearningRun", "QLearningResult", "QLearningSettings", "Study", "agreement",
-           "greedy_policy", "learn", "learn_pairs", "learning_curves", "plot_checkerboard", "plot_learning_curves",
-           "plot_rankings", "q_learning", "rank_learned", "steps_to_reach", "study", "transfer"]
+__all__ = ["BAND", "CHAPTER", "FULL", "STAND_INS", "LearningRun", "QLearningResult", "QLearningSettings", "Study",
+           "agreement", "cost_estimate", "example2_verdict", "full_command", "greedy_policy", "learn", "learn_pairs",
+           "learning_curves", "plot_checkerboard", "plot_learning_curves", "plot_rankings", "q_learning", "rank_learned",
+           "ranking_verdict", "run_parameters", "steps_to_reach", "study", "study_pairs", "transfer"]

@@ -124,3 +124,14 @@ def matrix(values, ax=None, title: str | None = None, xlabel: str = "", ylabel: 
 
 
 HEADING_NAMES = dict(zip(HEADINGS, ("north", "east", "south", "west")))
+
+
+def confidence_band(groups, level: float = BAND):
+    """``(mean, low, high)`` per group of a pandas ``SeriesGroupBy``: the mean and its ``level`` confidence
+    interval, Student t with n - 1 degrees of freedom (NaN for a group of one)."""
+    from scipy.stats import t
+    if not 0 < level < 1:
+        raise ValueError(f"level must be a number in (0, 1), got {level!r}")
+    stats = groups.agg(["mean", "sem", "count"])
+    half = stats["sem"] * t.ppf(0.5 + level / 2, stats["count"] - 1)
+    return stats["mean"], stats["mean"] - half, stats["mean"] + half

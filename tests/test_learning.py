@@ -199,3 +199,65 @@ def test_study_equals_the_three_experiments_run_one_by_one():
     pd.testing.assert_frame_equal(together.curves, learning_curves(worlds, [0, 1], SHORT).table)
     pd.testing.assert_frame_equal(together.transfer, transfer(worlds, [0, 1], SHORT).table)
     pd.testing.assert_frame_equal(together.ranking, rank_learned(family, [2], SHORT).table)
+
+
+def test_the_chapter_declares_the_run_sizes_of_chapter_and_full():
+    from robo.chapters import chapter
+    from robo.learning import CHAPTER, FULL, full_command, run_parameters
+    defaults = chapter("learning").defaults
+    assert {k: defaults[k] for k in run_parameters(CHAPTER)} == run_parameters(CHAPTER)
+    words = full_command().split()
+    assert words[:4] == ["robo", "reproduce", "--only", "learning"]
+    given = dict(zip(words[5::3], words[6::3]))
+    assert set(given) <= set(defaults) and "checkpoints" in given
+    full = run_parameters(FULL)
+    assert {k: type(full[k])(v) for k, v in given.items()} == {k: v for k, v in full.items() if v != defaults[k]}
+    with pytest.raises(ValueError, match="seeds are 0..n-1"):
+        run_parameters({**CHAPTER, "seeds": (3, 4)})
+
+
+def test_cost_estimate_scales_this_runs_cost():
+    from robo.learning import Study, cost_estimate, study_pairs
+    done = Study(None, None, None, learners=len(study_pairs(seeds=[0, 1], rank_seeds=[0, 1])), env_steps=0,
+                 seconds=10.0, settings=SHORT)
+    same = {"settings": SHORT, "seeds": (0, 1), "rank_seeds": (0, 1)}
+    assert cost_estimate(done, same) == pytest.approx((10.0, 10.0))
+    longer = {**same, "settings": QLearningSettings(steps=2 * SHORT.steps, checkpoints=SHORT.checkpoints)}
+    assert cost_estimate(done, longer) == pytest.approx((10.0, 20.0))  # as many evaluations, twice the steps
+    more = {**same, "seeds": tuple(range(4)), "rank_seeds": tuple(range(4))}
+    low, high = cost_estimate(done, more)
+    assert low == pytest.approx(10.0) and high == pytest.approx(20.0)  # twice the learners: same to twice the cost
+
+
+def test_example2_verdict_says_above_below_or_agrees():
+    from robo.learning import example2_verdict
+    table = pd.DataFrame({"world": ["B1", "B2", "B3"], "learned": [18.0, 15.0, 3.0], "learned_sd": [0.1, 0.1, 0.1],
+                          "random_optimal": [18.0, 14.0, 3.05], "optimal": [18.0, 18.0, 19.0],
+                          "own_learned": [17.9, 17.5, 18.9]})
+    v = example2_verdict(table, seeds=5)
+    assert "in B2 its mean 15.000 ± 0.124 is above" in v["sentence"] and "in B3 its mean 3.000 ± 0.124 agrees" in v["sentence"]
+    assert v["share_B2"] == pytest.approx(15 / 18) and v["own_gap"] == pytest.approx(0.5)
+    assert "is below" in example2_verdict(table.assign(random_optimal=[18.0, 16.0, 4.0]), seeds=5)["sentence"]
+
+
+def test_ranking_verdict_on_identical_and_reversed_rankings():
+    from robo.learning import ranking_verdict
+    family = parse_family("one-block")
+    vi = classes(family.worlds).astype(float)
+    table = pd.DataFrame({"blocks": [w.blocks for w in family.worlds], "value_iteration": vi, "learned": vi})
+    same = ranking_verdict(table)
+    assert same["k"] == (vi == vi.max()).sum() and same["top_k_overlap"] == same["k"]
+    assert same["sentence"].startswith("The best class survives") and same["best_by_learning_rank"] == 1
+    flipped = ranking_verdict(table.assign(learned=-vi))
+    assert flipped["sentence"].startswith("The best class does not survive") and flipped["best_by_learning_rank"] > 1
+
+
+def test_confidence_band_is_the_student_t_interval():
+    from scipy import stats
+    from robo.plots import confidence_band
+    x = pd.Series([1.0, 2.0, 4.0, 10.0, 11.0, 13.0])
+    mean, lo, hi = confidence_band(x.groupby([0, 0, 0, 1, 1, 1]), 0.9)
+    ref = stats.t.interval(0.9, 2, loc=x[:3].mean(), scale=stats.sem(x[:3]))
+    assert mean[0] == pytest.approx(7 / 3) and (lo[0], hi[0]) == pytest.approx(ref)
+    with pytest.raises(ValueError, match="level must be"):
+        confidence_band(x.groupby([0] * 6), 1.0)
