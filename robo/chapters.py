@@ -239,6 +239,7 @@ CHAPTERS = (
         Parameter("three_block_sample", 200, _integer(10), "random three-block worlds in the sample family"),
         Parameter("seed", 0, _integer(0), "seed of the sample and of the held-out folds"),
         Parameter("folds", 5, _integer(2), "held-out folds for the ridge combination"),
+        Parameter("top", 0.1, _positive_fraction, "share of the best worlds the top-k hit rate looks for"),
     )),
     ChapterSpec("extension-by-similarity", "Similar actions for similar unknown states (beyond the paper)",
                 SETTINGS + _pick("b1", "b2", "b3") + (

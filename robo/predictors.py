@@ -48,6 +48,11 @@ rather than by extension. It is scored as a reference, never combined.
 correlation with the target and by its top-k hit rate, within each family
 and pooled, and fits a ridge regression on standardized features whose
 scores are measured on held-out worlds only (grouped k-fold; see there).
+Pooled, the target is a world's rank within its own family, so a feature
+constant within each family (``n_blocks``) cannot be tested there;
+:func:`all_scores` adds a scope where every world, whatever its number of
+blocks, is scored over one common family (``common_utility`` of
+:func:`predictor_table`), which can.
 """
 from __future__ import annotations
 
@@ -162,7 +167,7 @@ def family_coverage(realizations: Realizations, family: Realizations | None = No
 
 def predictor_table(families: Sequence[str] = ("one-block", "two-block", "random:3:200:0"),
                     options: SimulatorOptions = SimulatorOptions(), reward: RewardFunction = RewardFunction(),
-                    gamma: float = GAMMA, ties: str = "exact") -> pd.DataFrame:
+                    gamma: float = GAMMA, ties: str = "exact", common: str | Family | None = None) -> pd.DataFrame:
     """Features and generalization utility of every world of each family, one row per world.
 
     ``families`` are names for :func:`robo.families.parse_family`. Each
@@ -174,13 +179,14 @@ def predictor_table(families: Sequence[str] = ("one-block", "two-block", "random
     for the full size. ``group`` numbers the symmetry classes (equal features
     and utility by symmetry), unique across families, for grouped held-out
     evaluation. Columns: ``family``, ``world``, ``blocks``, ``group``,
-    :data:`FEATURES`, ``coverage``, ``utility``.
+    :data:`FEATURES`, ``coverage``, ``utility``; with a ``common`` family
+    (e.g. the three-block sample), also ``common_utility``, every world's
+    :math:`V(\\pi^{rand*})` over that one family, and ``common_coverage``,
+    its coverage of it, so that worlds of different families compare.
     """
     parts, next_group = [], 0
     for name in families:
-        family = parse_family(name) if isinstance(name, str) else name
-        if not isinstance(family, Family):
-            raise ValueError(f"a family is a name ({name!r} is not) or a robo.families.Family")
+        family = _as_family(name)
         R = observe(family.worlds, options, reward)
         table = features(R, gamma=gamma, ties=ties)
         table["coverage"] = family_coverage(R)
@@ -191,7 +197,21 @@ def predictor_table(families: Sequence[str] = ("one-block", "two-block", "random
         table["utility"] = u
         next_group = int(table.group.max()) + 1
         parts.append(table)
-    return pd.concat(parts, ignore_index=True)
+    table = pd.concat(parts, ignore_index=True)
+    if common is not None:
+        common = _as_family(common)
+        R = observe([World(b) for b in table.blocks], options, reward)
+        policies = batch.train(R, gamma, ties)
+        table["common_utility"] = batch.family_utilities(policies, common.worlds, options, reward, gamma)
+        table["common_coverage"] = family_coverage(R, observe(common.worlds, options, reward))
+    return table
+
+
+def _as_family(name) -> Family:
+    family = parse_family(name) if isinstance(name, str) else name
+    if not isinstance(family, Family):
+        raise ValueError(f"a family is a name ({name!r} is not) or a robo.families.Family")
+    return family
 
 
 # --- Scores ---------------------------------------------------------------------------------------
@@ -300,7 +320,9 @@ def evaluate_predictors(features: pd.DataFrame, utility, family=None, groups=Non
     each world alone; labels are global, not per family). Scopes: each
     family, and ``pooled`` over all worlds, where the target is the world's
     utility rank within its own family scaled to [0, 1] (utilities over
-    different families are not comparable).
+    different families are not comparable); there a feature constant within
+    every family (:func:`constant_within`, e.g. ``n_blocks``) is not
+    testable and scores NaN.
 
     Per scope and predictor: ``spearman`` (scipy.stats.spearmanr; NaN for a
     constant feature) with its ``p_value``, and ``top_k_hit``
@@ -353,9 +375,14 @@ def evaluate_predictors(features: pd.DataFrame, utility, family=None, groups=Non
                      "top_k_hit": top_k_hit_rate(oriented, y, k),
                      "chance": float((y >= np.sort(y)[::-1][k - 1]).mean())})
 
+    untestable = set(constant_within(features[names], family)) if len(scopes) > 1 else set()
     for scope, idx in scopes.items():
         y = utility[idx] if scope != "pooled" else target
         for j, name in enumerate(names):
+            if scope == "pooled" and name in untestable:  # uncorrelated with within-family ranks by construction
+                rows.append({"scope": scope, "predictor": name, "n": y.size, "k": _k_of(top, y.size),
+                             "spearman": np.nan, "p_value": np.nan, "top_k_hit": np.nan, "chance": np.nan})
+                continue
             score(scope, name, X[idx, j], y)
         for j, name in enumerate(extra):
             score(scope, name, X_ref[idx, j], y)
@@ -369,6 +396,139 @@ def evaluate_predictors(features: pd.DataFrame, utility, family=None, groups=Non
             pred = ridge_fit_predict(X[rest], target[rest], X[idx], alpha)
             score(f, TRANSFER, pred, utility[idx], False)
     return pd.DataFrame(rows)
+
+
+def constant_within(features: pd.DataFrame, family) -> list[str]:
+    """The columns of ``features`` that take one value within each family (``family``: a label per row)."""
+    by = pd.Series(np.asarray(family, object), index=features.index)
+    counts = features.groupby(by).nunique(dropna=False)
+    return [c for c in features.columns if (counts[c] <= 1).all()]
+
+
+def common_scope(name: str) -> str:
+    """The scope label of the worlds of every family scored over the common family ``name``."""
+    return f"all over {name}"
+
+
+def all_scores(table: pd.DataFrame, common: str | None = None, top=0.1, folds: int = 5, seed: int = 0,
+               alpha: float = RIDGE_ALPHA) -> pd.DataFrame:
+    """:func:`evaluate_predictors` on :func:`predictor_table`'s table: within each family and pooled, and,
+    with ``common`` (the name of the table's common family), every world over that family.
+
+    In the common scope (label :func:`common_scope`) the target is
+    ``common_utility`` and the reference ``coverage`` is ``common_coverage``:
+    worlds of every number of blocks compare on one scale, so ``n_blocks``
+    is tested there.
+    """
+    scores = evaluate_predictors(table, table.utility, family=table.family, groups=table.group, top=top,
+                                 folds=folds, seed=seed, alpha=alpha)
+    if common is None:
+        return scores
+    if "common_utility" not in table:
+        raise ValueError("the table has no common_utility: make it with predictor_table(..., common=...)")
+    over = table.assign(coverage=table.common_coverage)
+    label = np.full(len(table), common_scope(common), object)
+    extra = evaluate_predictors(over, table.common_utility, family=label, groups=table.group, top=top,
+                                folds=folds, seed=seed, alpha=alpha)
+    return pd.concat([scores, extra], ignore_index=True)
+
+
+def score(scores: pd.DataFrame, predictor: str, scope: str, metric: str = "spearman") -> float:
+    """One number of :func:`evaluate_predictors`'s scores: ``metric`` of ``predictor`` in ``scope``."""
+    row = scores[(scores.predictor == predictor) & (scores.scope == scope)]
+    if len(row) != 1:
+        raise ValueError(f"no score of {predictor!r} in scope {scope!r}")
+    return float(row[metric].iloc[0])
+
+
+def best_features(scores: pd.DataFrame, scopes: Sequence[str]) -> pd.DataFrame:
+    """The a-priori feature (of :data:`FEATURES`) of strongest Spearman correlation, of either sign, in each scope.
+
+    Columns: ``scope``, ``predictor``, ``spearman`` (signed).
+    """
+    within = scores[scores.scope.isin(scopes) & scores.predictor.isin(FEATURES)].dropna(subset=["spearman"])
+    best = within.loc[within.spearman.abs().groupby(within.scope, sort=False).idxmax()]
+    return best.set_index("scope").loc[[s for s in scopes if s in set(best.scope)], ["predictor", "spearman"]] \
+        .reset_index()
+
+
+def combination_summary(scores: pd.DataFrame, scopes: Sequence[str]) -> pd.DataFrame:
+    """The combinations against single features, per scope: what the page's verdicts are computed from.
+
+    Columns: ``scope``, ``n_states`` and ``best_feature``/``best_spearman``
+    (Spearman of |S_E| and of the best a-priori feature), ``held_out``
+    (:data:`COMBINATION`), ``other_families`` (:data:`TRANSFER`, NaN where
+    not fitted), ``held_out_top_k``, ``n_states_top_k`` and ``chance`` (the
+    top-k hit rates, and a random order's expectation).
+    """
+    best = best_features(scores, scopes).set_index("scope")
+    wide = scores.set_index(["scope", "predictor"])
+
+    def get(scope, predictor, metric="spearman"):
+        return float(wide[metric].get((scope, predictor), np.nan))
+
+    return pd.DataFrame([{"scope": s, "n_states": get(s, "n_states"), "best_feature": best.predictor[s],
+                          "best_spearman": best.spearman[s], "held_out": get(s, COMBINATION),
+                          "other_families": get(s, TRANSFER), "held_out_top_k": get(s, COMBINATION, "top_k_hit"),
+                          "n_states_top_k": get(s, "n_states", "top_k_hit"), "chance": get(s, "n_states", "chance")}
+                         for s in scopes])
+
+
+def combination_verdict(summary: pd.DataFrame) -> str:
+    """In words, from :func:`combination_summary`: where the held-out ridge beats the best single feature,
+    where it does not, and how the ridge fitted on the other families does."""
+    def listing(rows):
+        return ", ".join(f"{r.scope} ({r.held_out:.2f} against {r.best_spearman:.2f} for {r.best_feature})"
+                         for r in rows.itertuples()) if len(rows) else "no scope"
+    beats = summary[summary.held_out > summary.best_spearman.abs()]
+    loses = summary[~(summary.held_out > summary.best_spearman.abs())]
+    text = f"The held-out ridge beats the best single feature in {listing(beats)} and does not in {listing(loses)}."
+    other = summary.dropna(subset=["other_families"])
+    if len(other):
+        better = other[other.other_families > other.held_out]
+        text += (" Fitted on the other families only (their within-family ranks), the ridge scores "
+                 + ", ".join(f"{r.other_families:.2f} in {r.scope}" for r in other.itertuples())
+                 + (f": better than the ridge fitted within the family in {', '.join(better.scope)}." if len(better)
+                    else ": nowhere better than the ridge fitted within the family."))
+    return text
+
+
+def state_count_verdict(row, top_hit: float, chance: float, top=0.1) -> str:
+    """Sect. 9.3's remark in words, for one row of :func:`state_count_summary` (a family).
+
+    As a tendency it holds when |S_E| correlates positively with the utility
+    and the best world has more states than half the worlds; as a way to
+    choose a world, when the worlds with the most states are the best
+    (``most_states_rank`` 1). ``top_hit`` and ``chance`` are |S_E|'s top-k
+    hit rate in the family and its expectation by chance, for ``top``.
+    """
+    tendency = row.spearman > 0 and row.best_states_percentile > 0.5
+    choose = row.most_states_rank == 1
+    share = f"{top:.0%}" if isinstance(top, float) else str(top)
+    return (f"As a tendency it {'holds' if tendency else 'does not hold'}: the best world of {row.family} has more "
+            f"states than {row.best_states_percentile:.0%} of its worlds (Spearman {row.spearman:.2f}). As a way to "
+            f"choose a world it {'works' if choose else 'does not'}: the worlds with the most states rank "
+            f"{row.most_states_rank} of {row.n}, and picking the {share} with the most states finds the best "
+            f"{share} at a rate of {top_hit:.2f}, against {chance:.2f} by chance.")
+
+
+def by_blocks(table: pd.DataFrame, utility: str = "common_utility") -> pd.DataFrame:
+    """Per number of blocks: ``worlds``, and the ``mean`` and ``best`` of ``utility`` (default over the common family)."""
+    return table.groupby("n_blocks")[utility].agg(worlds="size", mean="mean", best="max").reset_index()
+
+
+def blocks_verdict(table: pd.DataFrame) -> str:
+    """In words, from :func:`by_blocks`: whether the mean and the best utility rise with the number of blocks."""
+    def trend(x):
+        d = np.diff(np.asarray(x, float))
+        for word, holds in (("rises", d > 0), ("falls", d < 0), ("never falls", d >= 0), ("never rises", d <= 0)):
+            if holds.all():
+                return word
+        return "is not monotone"
+    listing = lambda col: ", ".join(f"{v:.3f}" for v in table[col])  # noqa: E731
+    counts = ", ".join(str(int(n)) for n in table.n_blocks)
+    return (f"With {counts} blocks, the mean utility {trend(table['mean'])} ({listing('mean')}) and the best "
+            f"{trend(table.best)} ({listing('best')}).")
 
 
 def score_table(scores: pd.DataFrame, metrics: Sequence[str] = ("spearman", "top_k_hit")) -> pd.DataFrame:

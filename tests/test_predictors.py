@@ -165,3 +165,56 @@ def test_features_of_symmetric_worlds_tie_exactly():
     assert (table[list(FEATURES)].nunique() == 1).all()
     closed = observe(images + [World(((3, 3),))])  # a family closed under the symmetry
     assert np.unique(family_coverage(R, closed)).size == 1
+
+
+def test_a_feature_constant_within_each_family_is_not_tested_pooled_but_is_over_a_common_family():
+    from robo.predictors import all_scores, common_scope, constant_within, score
+    rng = np.random.default_rng(3)
+    family = np.repeat(["a", "b"], 20)
+    blocks = np.repeat([1.0, 2.0], 20)
+    table = pd.DataFrame({"family": family, "group": np.arange(40), "n_blocks": blocks,
+                          "n_states": rng.normal(size=40), "utility": rng.normal(size=40),
+                          "coverage": rng.random(40), "common_coverage": rng.random(40),
+                          "common_utility": blocks + 0.01 * rng.normal(size=40)})
+    assert constant_within(table[["n_blocks", "n_states"]], family) == ["n_blocks"]
+    scores = all_scores(table, common="c", top=4)
+    assert np.isnan(score(scores, "n_blocks", "pooled")) and np.isnan(score(scores, "n_blocks", "pooled", "top_k_hit"))
+    assert not np.isnan(score(scores, "n_states", "pooled"))
+    assert score(scores, "n_blocks", common_scope("c")) == pytest.approx(np.sqrt(3 / 4) * 40 / np.sqrt(40 ** 2 - 1), abs=1e-9)
+    # over the common family the reference coverage is the coverage of that family
+    assert score(scores, "coverage", common_scope("c")) == pytest.approx(
+        evaluate_predictors(table.assign(coverage=table.common_coverage), table.common_utility)
+        .set_index("predictor").spearman["coverage"])
+    with pytest.raises(ValueError, match="no score"):
+        score(scores, "n_blocks", "nowhere")
+    with pytest.raises(ValueError, match="no common_utility"):
+        all_scores(table.drop(columns="common_utility"), common="c", top=4)
+
+
+def test_common_utility_is_the_utility_over_the_common_family():
+    from robo import experiments
+    from robo.predictors import predictor_table
+    table = predictor_table(("random:1:4:0", "random:2:5:1"), common="random:2:5:1")
+    own = table[table.family == "random:2:5:1"]
+    assert np.allclose(own.common_utility, own.utility, atol=1e-12)  # the common family is their own family
+    one = table.iloc[0]
+    assert one.common_utility == pytest.approx(experiments.generalize(World(one.blocks), parse_family("random:2:5:1")),
+                                               abs=1e-12)
+    assert np.allclose(own.common_coverage, own.coverage)
+
+
+def test_verdicts_follow_the_numbers():
+    from robo.predictors import blocks_verdict, combination_verdict, state_count_verdict
+    summary = pd.DataFrame({"scope": ["a", "b"], "best_feature": ["n_states", "tie_share"],
+                            "best_spearman": [0.7, -0.5], "held_out": [0.4, 0.6], "other_families": [0.8, np.nan]})
+    text = combination_verdict(summary)
+    assert "beats the best single feature in b (0.60 against -0.50 for tie_share) and does not in a (0.40" in text
+    assert "0.80 in a: better than the ridge fitted within the family in a." in text
+    row = pd.Series({"family": "f", "spearman": 0.5, "best_states_percentile": 0.8, "most_states_rank": 3, "n": 10})
+    assert state_count_verdict(row, 0.2, 0.1).startswith("As a tendency it holds")
+    assert "choose a world it does not" in state_count_verdict(row, 0.2, 0.1)
+    assert "it does not hold" in state_count_verdict(row.copy().replace({0.5: -0.1}), 0.2, 0.1)
+    rising = pd.DataFrame({"n_blocks": [1, 2, 3], "mean": [1.0, 2.0, 3.0], "best": [2.0, 2.5, 2.5]})
+    assert blocks_verdict(rising) == ("With 1, 2, 3 blocks, the mean utility rises (1.000, 2.000, 3.000) and the best "
+                                      "never falls (2.000, 2.500, 2.500).")
+    assert "is not monotone" in blocks_verdict(rising.assign(mean=[1.0, 3.0, 2.0]))
