@@ -97,15 +97,79 @@ def best_by_blocks(family: Family, table: pd.DataFrame, sources: Sequence[str] =
     ``family``). Does Sect. 9.1's trend, better with more blocks up to three,
     hold? Compare the utilities down the table.
     """
-    best = [rank(parse_family(name), options, reward, ties, gamma).iloc[0] for name in sources]
-    moved = transfer([World(b.blocks) for b in best], family, options, reward, ties, gamma, engine)
-    rows = [{"source": name, "blocks": moved.blocks[i], "n_states": int(moved.n_states[i]),
-             "utility": float(moved.utility[i])} for name, i in zip(sources, np.argsort(moved.world.to_numpy()))]
+    rows = _best_over(family, sources, (), options, reward, ties, gamma, engine)
     top = table.iloc[0]
     rows.append({"source": family.name, "blocks": top.blocks, "n_states": int(top.n_states), "utility": float(top.utility)})
+    return _by_blocks(rows)
+
+
+def _best_over(family, sources, extra, options, reward, ties, gamma, engine=None) -> list[dict]:
+    """Rows of the best world of each source family, then of each ``(name, world)`` of ``extra``, over ``family``."""
+    best = [World(rank(parse_family(name), options, reward, ties, gamma).iloc[0].blocks) for name in sources]
+    names = list(sources) + [name for name, _ in extra]
+    moved = transfer(best + [w for _, w in extra], family, options, reward, ties, gamma, engine)
+    return [{"source": name, "blocks": moved.blocks[i], "n_states": int(moved.n_states[i]),
+             "utility": float(moved.utility[i])} for name, i in zip(names, np.argsort(moved.world.to_numpy()))]
+
+
+def _by_blocks(rows) -> pd.DataFrame:
     out = pd.DataFrame(rows)
     out.insert(1, "n_blocks", [len(b) for b in out.blocks])
     return out
+
+
+def three_block_record() -> dict:
+    """The recorded full three-block run, ``robo/data/three_block_full_run.json`` (its keys are documented there)."""
+    import json
+    from importlib import resources
+    return json.loads(resources.files("robo").joinpath("data", "three_block_full_run.json").read_text())
+
+
+def recorded_trend(sources: Sequence[str] = ("one-block", "two-block"), options: SimulatorOptions = DEFAULT_OPTIONS,
+                   reward: RewardFunction = DEFAULT_REWARD, ties: str = "exact", gamma: float = GAMMA) -> pd.DataFrame:
+    """:func:`best_by_blocks` over the whole recorded family (every three-block world), in this process.
+
+    The best world of each source family and the recorded run's best world
+    (:func:`three_block_record`), each world's random optimal policy
+    evaluated over the whole family, in chunks (:func:`robo.batch.family_utilities`);
+    the recorded world is evaluated again, not copied, so its ``utility``
+    checks the record's. ``table.attrs``: ``seconds`` of wall time and
+    ``recorded_utility``, the record's number.
+    """
+    import time
+    start = time.perf_counter()
+    record = three_block_record()
+    family = parse_family(record["family"])
+    top = World.parse(record["best"][0]["blocks"].split())
+    out = _by_blocks(_best_over(family, sources, [(f"{family.name} (recorded best)", top)], options, reward, ties,
+                                gamma))
+    out.attrs.update(seconds=time.perf_counter() - start, recorded_utility=record["best"][0]["utility"])
+    return out
+
+
+def trend_verdict(table: pd.DataFrame) -> str:
+    """Sect. 9.1's trend in words, from :func:`best_by_blocks` or :func:`recorded_trend` (rows by number of blocks)."""
+    u = table.utility.to_numpy()
+    if (np.diff(u) > 0).all():
+        return "More blocks train better here, as the paper's first experiment suggests up to three."
+    return "The order is not monotone in the number of blocks here."
+
+
+def matches_record(record: dict, params: dict) -> bool:
+    """Whether a chapter's parameters ``params`` hold every setting the record ran with (``record["settings"]``)."""
+    return all(params.get(name) == value for name, value in record["settings"].items())
+
+
+def recorded_trend_notes(trend: pd.DataFrame, record: dict, params: dict) -> dict:
+    """Sentences on :func:`recorded_trend`'s table: ``check`` (does the re-evaluated best world give the recorded
+    utility, at three decimals?) and ``settings`` (a warning when ``params`` differ from the record's settings)."""
+    again, recorded = float(trend.utility.iloc[-1]), trend.attrs["recorded_utility"]
+    check = f"Evaluated again here, the recorded best world scores {again:.3f}, " + (
+        "as recorded." if round(again, 3) == round(recorded, 3) else f"where the record has {recorded:.3f}.")
+    settings = "" if matches_record(record, params) else (
+        "This page's settings differ from those of the recorded run, so the recorded best world need not be the "
+        "best three-block world under them.")
+    return {"check": check, "settings": settings}
 
 
 def _table(worlds, n_states, utility) -> pd.DataFrame:
