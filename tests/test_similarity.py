@@ -87,3 +87,13 @@ def test_extended_policies_feed_the_cross_evaluation():
     u = batch.cross_utilities(policies, R).mean(1)
     direct, _ = batch.generalization_utilities(family.worlds, extension="similar")
     assert np.abs(u - direct).max() < 1e-10
+
+
+def test_knowledge_verdict_follows_the_signs():
+    from robo.similarity import knowledge_verdict
+    least = pd.Series({"change_vs_states": -0.5, "change_vs_coverage": -0.52})
+    assert knowledge_verdict(least, "two-block") == (
+        "It helps most where the training world knows least over the two-block family: the change correlates with "
+        "coverage at -0.52 and with the number of states at -0.50.")
+    assert "knows most" in knowledge_verdict(-least)
+    assert "does not follow" in knowledge_verdict(pd.Series({"change_vs_states": 0.1, "change_vs_coverage": -0.2}))
