@@ -244,11 +244,15 @@ CHAPTERS = (
         Parameter("epsilon_fraction", 0.5, _fraction_closed, "share of the steps over which exploration decays"),
         Parameter("tolerance", 0.0, _nonnegative, "learned actions within this of the best count as tied"),
         Parameter("dynamics", "realization", _choice(("realization", "pose")), "how the simulator is sampled"),
+        Parameter("checkpoints", 20, _integer(1), "exact evaluations along each learning curve"),
+        Parameter("fraction", 0.95, _positive_fraction, "share of V(pi*) a learner must reach (steps to reach)"),
+        Parameter("band", 0.95, _positive_fraction, "confidence level of the learning curves' band"),
     )),
     ChapterSpec("predictors", "Predicting a good training world (beyond the paper)", SETTINGS + (
         Parameter("three_block_sample", 200, _integer(10), "random three-block worlds in the sample family"),
         Parameter("seed", 0, _integer(0), "seed of the sample and of the held-out folds"),
         Parameter("folds", 5, _integer(2), "held-out folds for the ridge combination"),
+        Parameter("top", 0.1, _positive_fraction, "share of the best worlds the top-k hit rate looks for"),
     )),
     ChapterSpec("extension-by-similarity", "Similar actions for similar unknown states (beyond the paper)",
                 SETTINGS + _pick("b1", "b2", "b3") + (

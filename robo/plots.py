@@ -172,3 +172,14 @@ def tie_breaking(samples: dict, cross):
         ax.set_xlabel(f"{rows.loc[key, 'number']}, ties broken at random")
         ax.legend(fontsize=8)
     return fig
+
+
+def confidence_band(groups, level: float = BAND):
+    """``(mean, low, high)`` per group of a pandas ``SeriesGroupBy``: the mean and its ``level`` confidence
+    interval, Student t with n - 1 degrees of freedom (NaN for a group of one)."""
+    from scipy.stats import t
+    if not 0 < level < 1:
+        raise ValueError(f"level must be a number in (0, 1), got {level!r}")
+    stats = groups.agg(["mean", "sem", "count"])
+    half = stats["sem"] * t.ppf(0.5 + level / 2, stats["count"] - 1)
+    return stats["mean"], stats["mean"] - half, stats["mean"] + half
