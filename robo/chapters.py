@@ -14,7 +14,9 @@ from .blockworld import BUMP, ESTIMATE, HEADINGS, LATERAL, N_HEADINGS, SIZE, STA
 from .families import FAMILY_HELP, parse_family
 from .mdp import check_gamma
 from .policies import TIE_RULES, TIES
+from .interpretations import SCOPES
 from .rewards import INEQUALITIES, PRECEDENCE
+from .scorecard import SECT_9_1
 
 
 @dataclass(frozen=True)
@@ -185,6 +187,17 @@ class ChapterSpec:
         return {p.name: p.default for p in self.parameters}
 
 
+# Sect. 9.1's experiment (how-many-blocks; interpretations scores its peak), by default the paper's setup
+BLOCKS_RUNS = (
+    Parameter("max_blocks", SECT_9_1["max_blocks"], _integer(1, SIZE * SIZE - 1), "worlds have 1..max_blocks blocks"),
+    Parameter("worlds_per_count", SECT_9_1["worlds_per_count"], _integer(1), "random worlds per number of blocks"),
+    Parameter("runs", 30, _integer(2), "independent runs (seeds)"),
+    Parameter("seed", 0, _integer(0), "seed of the first run"),
+)
+SCOPE = Parameter("scope", "all", _choice(SCOPES), "the combinations of the readings scored: all, the defaults with "
+                  "each one change from them and the literal reading (neighbours), or the defaults and the literal")
+
+
 def _pick(*names):
     return tuple(p for p in EXAMPLE_WORLDS if p.name in names)
 
@@ -202,14 +215,11 @@ CHAPTERS = (
         Parameter("comparison_family", "one-block", _family, f"family to compare the policies over ({FAMILY_HELP})"),
         Parameter("tie_rule", "first", _choice(TIE_RULES), "which optimal action a deterministic π* takes"),
     )),
-    ChapterSpec("how-many-blocks", "How many blocks? (Sect. 9.1)", SETTINGS + (
-        Parameter("max_blocks", 10, _integer(1, SIZE * SIZE - 1), "worlds have 1..max_blocks blocks"),
-        Parameter("worlds_per_count", 10, _integer(1), "random worlds per number of blocks"),
-        Parameter("runs", 30, _integer(2), "independent runs (seeds)"),
-        Parameter("seed", 0, _integer(0), "seed of the first run"),
+    ChapterSpec("how-many-blocks", "How many blocks? (Sect. 9.1)", SETTINGS + BLOCKS_RUNS + (
+        Parameter("peak_window", 1, _integer(0), "a run peaking this many blocks from the paper's peak counts as near it"),
     )),
     ChapterSpec("one-block", "One-block environments (Sect. 9.2)", SETTINGS),
-    ChapterSpec("two-block", "Two-block environments (Sect. 9.3)", SETTINGS),
+    ChapterSpec("two-block", "Two-block environments (Sect. 9.3)", SETTINGS + (SCOPE,)),
     ChapterSpec("three-block", "Three-block environments (beyond the paper)", SETTINGS + (
         Parameter("family", "random:3:500:0", _family,
                   "the family: a sample of three-block worlds by default, three-block for all 41,664"),
@@ -245,11 +255,7 @@ CHAPTERS = (
     ChapterSpec("performance", "Performance", (
         Parameter("live", True, _boolean, "time the two-block experiment while the page is built"),
     )),
-    ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (
-        GAMMA,
-        Parameter("scope", "all", _choice(("all", "neighbours")),
-                  "all combinations, or only the defaults, each one change from them and the literal reading"),
-    )),
+    ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (GAMMA, SCOPE) + BLOCKS_RUNS),
     ChapterSpec("scorecard", "Scorecard: every published number beside ours", (
         Parameter("close", 0.01, _positive_fraction, "relative difference still called close"),
     )),

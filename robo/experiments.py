@@ -5,13 +5,15 @@ explicitly, and returns values or a tidy DataFrame.
 """
 from __future__ import annotations
 
+import hashlib
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
 from . import batch
-from .blockworld import ACTIONS, SENSORS, SimulatorOptions, World, decode
+from .blockworld import ACTIONS, SENSORS, SIZE, SimulatorOptions, World, decode
 from .families import Family, parse_family, random_worlds
 from .mdp import GAMMA, evaluate, utility, value_iteration
 from .policies import extend, optimal_policy, optimal_values, random_optimal_policy, random_policy, restrict
@@ -189,19 +191,37 @@ def symmetry_counts(worlds, options: SimulatorOptions = DEFAULT_OPTIONS) -> pd.D
     Columns: ``reduction``, ``classes``.
     """
     rows = [{"reduction": name, "classes": int(classes(worlds, g).max() + 1)} for name, g in SUBGROUPS.items()]
+    plain, mirrored = distinct_realizations(worlds, options)
+    rows.append({"reduction": "distinct realizations", "classes": plain})
+    rows.append({"reduction": "distinct realizations up to a mirror", "classes": mirrored})
+    return pd.DataFrame(rows)
+
+
+P_TOLERANCE = 1e-9  # realizations whose P differ by less are the same: long-run weights carry rounding noise
+
+
+def distinct_realizations(worlds, options: SimulatorOptions = DEFAULT_OPTIONS) -> tuple[int, int]:
+    """How many distinct realizations (S_E and P) the worlds have, and how many up to a mirror."""
     realizations = observe(worlds, options)
-    keys, mirrored = set(), set()
+    plain, mirrored = {}, {}  # (S_E, support of P) -> the P of the distinct realizations seen with it
     for w in range(len(worlds)):
         states, P = realizations.local_states(w), realizations.transitions(w)
-        key = (states.tobytes(), P.tobytes())
         image = mirror_states(states, options.sensor_range)
         order = np.argsort(image)
-        m_key = (image[order].tobytes(), P[MIRROR_ACTIONS][:, order][:, :, order].tobytes())
-        keys.add(key)
-        mirrored.add(min(key, m_key))
-    rows.append({"reduction": "distinct realizations", "classes": len(keys)})
-    rows.append({"reduction": "distinct realizations up to a mirror", "classes": len(mirrored)})
-    return pd.DataFrame(rows)
+        mirror = (image[order], P[MIRROR_ACTIONS][:, order][:, :, order])
+        if not _seen(plain, states, P):
+            _add(plain, states, P)
+        if not (_seen(mirrored, states, P) or _seen(mirrored, *mirror)):
+            _add(mirrored, states, P)
+    return sum(map(len, plain.values())), sum(map(len, mirrored.values()))
+
+
+def _seen(seen: dict, states, P) -> bool:
+    return any(np.abs(P - other).max() < P_TOLERANCE for other in seen.get((states.tobytes(), (P > 0).tobytes()), ()))
+
+
+def _add(seen: dict, states, P) -> None:
+    seen.setdefault((states.tobytes(), (P > 0).tobytes()), []).append(P)
 
 
 # --- Sects. 2-3: one world's states and transitions ---------------------------------------------
@@ -299,3 +319,154 @@ def family_weighting_variants(family: Family, options: SimulatorOptions = DEFAUL
                          "utility_max": u[hi], "best_states": int(sub.n_states[hi]),
                          "utility_min": u[lo], "worst_states": int(sub.n_states[lo])})
     return pd.DataFrame(rows)
+
+
+# --- Helpers of the chapters' tables -------------------------------------------------------------
+
+def board(table: pd.DataFrame, column: str) -> np.ndarray:
+    """A one-block table's ``column`` on the 8x8 board: entry ``[r, c]`` is the world with its block at (r, c)."""
+    if any(len(b) != 1 for b in table.blocks):
+        raise ValueError("board needs one-block worlds")
+    values = np.full((SIZE, SIZE), np.nan)
+    rows, cols = zip(*(b[0] for b in table.blocks))
+    values[list(rows), list(cols)] = table[column].to_numpy()
+    return values
+
+
+def best_worlds(table: pd.DataFrame, decimals: int = 3) -> pd.DataFrame:
+    """The rows of a :func:`rank` table whose utility equals the highest at ``decimals`` places."""
+    rounded = table.utility.round(decimals)
+    return table[rounded == rounded.max()]
+
+
+def peak_summary(table: pd.DataFrame, paper_peak: int, window: int) -> dict:
+    """Where :func:`how_many_blocks` peaks, on average and run by run.
+
+    ``peak_blocks``: the block count of the highest mean utility (``peak_utility``);
+    ``one_block_utility`` and ``max_blocks_utility``: the mean at the first and last count;
+    ``share_near_paper``: the share of runs peaking within ``window`` blocks of ``paper_peak``
+    (``window_low`` to ``window_high``);
+    ``share_at_paper``: peaking at ``paper_peak`` itself; ``rise_and_fall``: whether the mean peaks
+    strictly between the first and the last count.
+    """
+    if window < 0:
+        raise ValueError(f"window must be >= 0, got {window}")
+    mean = table.groupby("n_blocks").utility.mean()
+    peaks = run_peaks(table)
+    peak = mean_peak(table)
+    return {"peak_blocks": peak, "peak_utility": float(mean.max()),
+            "one_block_utility": float(mean.iloc[0]), "max_blocks_utility": float(mean.iloc[-1]),
+            "window_low": int(max(paper_peak - window, mean.index[0])), "window_high": int(paper_peak + window),
+            "share_near_paper": float(np.mean(np.abs(peaks - paper_peak) <= window)),
+            "share_at_paper": float(np.mean(peaks == paper_peak)),
+            "rise_and_fall": bool(mean.index[0] < peak < mean.index[-1])}
+
+
+def peak_phrases(summary: dict, paper_peak: int, runs: int) -> dict:
+    """The verdicts of the how-many-blocks chapter on a :func:`peak_summary`, as phrases.
+
+    ``note`` explains, for the scorecard, a mean peak other than the paper's (None when they agree).
+    """
+    peak = summary["peak_blocks"]
+    note = None if peak == paper_peak else (
+        f"the mean over {runs} runs peaks at {peak} blocks; single runs peak at {paper_peak} in "
+        f"{summary['share_at_paper']:.0%} of them and at {summary['window_low']} to {summary['window_high']} "
+        f"in {summary['share_near_paper']:.0%}")
+    return {"peak_verdict": "matches the paper's" if peak == paper_peak else "differs from the paper's",
+            "runs_verdict": "could not have settled" if summary["share_at_paper"] < 1 else "would have found",
+            "shape_verdict": "holds on average" if summary["rise_and_fall"]
+            else "does not hold on average: the mean peaks at an end of the range", "note": note}
+
+
+def mean_peak(table: pd.DataFrame) -> int:
+    """The block count at which the mean utility over the runs of :func:`how_many_blocks` is highest."""
+    return int(table.groupby("n_blocks").utility.mean().idxmax())
+
+
+def run_peaks(table: pd.DataFrame) -> np.ndarray:
+    """The block count at which each run of :func:`how_many_blocks` peaks, in run order."""
+    return table.loc[table.groupby("run").utility.idxmax()].n_blocks.to_numpy()
+
+
+def peak_counts(table: pd.DataFrame) -> pd.DataFrame:
+    """How many runs of :func:`how_many_blocks` peak at each block count."""
+    peaks = pd.Series(run_peaks(table))
+    return peaks.value_counts().sort_index().rename_axis("peak at n blocks").reset_index(name="runs")
+
+
+def fingerprint(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                ties: str = "exact", gamma: float = GAMMA) -> str:
+    """A hash of everything :func:`rank` computes its numbers from: equal hashes rank the family identically.
+
+    That is the realizations it evaluates in, the random optimal policies it
+    trains and γ, so settings that differ only where they coincide (for example
+    two estimates of P that give the same P) share a fingerprint.
+    """
+    p = batch.plan(family.worlds, family.closed_under_symmetry)
+    realizations = _evaluated(family, options, reward)
+    policies = batch.train(realizations.subset(p.trained), gamma, ties)
+    digest = hashlib.sha256(f"{family.name} {float(gamma)!r}".encode())
+    for part in (realizations.offsets, realizations.states, realizations.pose_state, realizations.successor_state,
+                 realizations.weight, realizations.reward, policies):
+        digest.update(np.ascontiguousarray(part).tobytes())
+    return digest.hexdigest()
+
+
+@lru_cache(maxsize=2)  # consecutive calls differ in the tie rule only
+def _evaluated(family: Family, options: SimulatorOptions, reward: RewardFunction):
+    p = batch.plan(family.worlds, family.closed_under_symmetry)
+    return observe([family.worlds[i] for i in p.evaluated], options, reward)
+
+
+def with_cells(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` with its ``blocks`` written as text, ``"ROW,COL ROW,COL"``, for CSV and display."""
+    return table.assign(blocks=table.blocks.map(lambda b: " ".join(f"{r},{c}" for r, c in b)))
+
+
+def symmetry_check(family: Family, table: pd.DataFrame, options: SimulatorOptions = DEFAULT_OPTIONS,
+                   reward: RewardFunction = DEFAULT_REWARD, ties: str = "exact", gamma: float = GAMMA,
+                   decimals: int = 3) -> dict:
+    """A :func:`rank` table against the symmetry of the square and against the reference path.
+
+    ``n_values``: distinct utilities at ``decimals`` places; ``n_classes``: classes of the
+    family's worlds under the symmetry of the square; ``symmetry_error``: the largest
+    difference from computing every world on its own (:mod:`robo.generalization`).
+    """
+    from .generalization import generalization_utilities
+    own = generalization_utilities(observe(family.worlds, options, reward), gamma, ties=ties)
+    by_world = table.sort_values("world").utility.to_numpy()
+    return {"n_values": int(table.utility.round(decimals).nunique()), "n_classes": int(classes(family.worlds).max() + 1),
+            "symmetry_error": float(np.abs(own - by_world).max())}
+
+
+def one_block_phrases(table: pd.DataFrame, check: dict) -> dict:
+    """The verdicts of the one-block chapter on its :func:`rank` table and :func:`symmetry_check`."""
+    best = best_worlds(table)
+    orbits = int(np.unique(classes([World(b) for b in best.blocks])).size)
+    most = table.n_states.max()
+    return {"best_orbits": "the orbit of one cell" if orbits == 1 else f"{orbits} orbits of cells",
+            "most_states_verdict": "make the best world" if (best.n_states == most).any() else "do not make the best world",
+            "values_verdict": "one per class" if check["n_values"] == check["n_classes"]
+            else f"against {check['n_classes']} classes"}
+
+
+def extremes(table: pd.DataFrame) -> dict:
+    """The best and the worst world of a :func:`rank` table, and its range of |S_E|, under the results' keys."""
+    best, worst = table.iloc[0], table.iloc[-1]
+    return {"utility_max": float(best.utility), "utility_min": float(worst.utility),
+            "best_states": int(best.n_states), "worst_states": int(worst.n_states),
+            "states_min": int(table.n_states.min()), "states_max": int(table.n_states.max())}
+
+
+def closest(values, target: float) -> float:
+    """The value nearest ``target``."""
+    values = np.asarray(values, float)
+    return float(values[np.abs(values - target).argmin()])
+
+
+def subgroup_verdict(counts: pd.DataFrame, published: int) -> str:
+    """Which subgroups of the symmetry of the square (rows of :func:`symmetry_counts`) leave ``published`` classes."""
+    hits = [name for name in SUBGROUPS if int(counts.set_index("reduction").classes[name]) == int(published)]
+    if not hits:
+        return f"no subgroup of it gives {published}"
+    return f"the subgroup{'s' if len(hits) > 1 else ''} {', '.join(hits)} give{'' if len(hits) > 1 else 's'} {published}"

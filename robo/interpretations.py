@@ -4,10 +4,11 @@ The text of Sect. 3 leaves seven choices open (see :class:`SimulatorOptions`,
 :class:`RewardFunction` and :func:`robo.policies.optimal_actions`). The
 literal reading (turn-and-move, bump turns, every free pose, printed
 inequalities) gives 19.750 and -4.960 for the empty world, not the printed
-19.264 and -4.473. Scoring all 192 combinations against the ten numbers
-below that depend on no missing figure picks the defaults. Only six
-combinations match all ten at the printed precision, and they differ only in
-readings that coincide under the others:
+19.264 and -4.473. :func:`score` sets every combination of the readings
+against each published number that depends on no lost figure (:data:`TARGETS`:
+the empty world, Sect. 9.2, and Sect. 9.3 with its symmetry count) and, for
+the best-scoring combinations, Sect. 9.1's peak (:data:`PEAK`, many random
+runs each). The defaults:
 
 - ``lateral="turn"``: left/right turn 90 degrees and move;
 - ``bump="turn"``: a blocked left/right still turns;
@@ -19,9 +20,11 @@ readings that coincide under the others:
   front does not, so no unreachable pose shares a reading with a reachable
   one and the two coincide. (So would weighting poses by how many moves lead
   into them: that count depends only on which neighbours are blocked, which
-  the sensors show.) Weighting by the long-run visits of a random walk,
-  ``"stationary"``, does not match.
-- ``ties``: any; exact ties in this blockworld are exact in floating point too.
+  the sensors show.) Weighting by the long-run visits of a random walk is
+  ``"stationary"``.
+- ``ties``: ``"exact"``; exact ties in this blockworld are exact in floating point too.
+
+The book's interpretations chapter shows which combinations reproduce which number.
 """
 from __future__ import annotations
 
@@ -31,41 +34,70 @@ from itertools import product
 
 import numpy as np
 import pandas as pd
+from threadpoolctl import threadpool_limits
 
+from . import cache
 from .blockworld import BUMP, ESTIMATE, LATERAL, STATES, SimulatorOptions, World
 from .families import parse_family
 from .mdp import GAMMA
 from .policies import TIES
-from .realization import observe
 from .rewards import INEQUALITIES, PRECEDENCE, RewardFunction
+from .scorecard import PUBLISHED
 
 READINGS = {"lateral": LATERAL, "bump": BUMP, "states": STATES, "estimate": ESTIMATE,
             "inequalities": INEQUALITIES, "precedence": PRECEDENCE, "ties": TIES}
 DEFAULTS = {"lateral": "turn", "bump": "turn", "states": "reachable", "estimate": "reachable",
             "inequalities": "strict", "precedence": "reward", "ties": "exact"}
+LITERAL = {**DEFAULTS, "states": "all", "inequalities": "literal"}  # the text as printed
+SCOPES = ("all", "neighbours", "defaults")
+PEAK_SETUP = ("max_blocks", "worlds_per_count", "runs", "seed")  # the arguments of Sect. 9.1's experiment
+
+
+def published(stem: str, key: str):
+    """The :class:`robo.scorecard.Published` entry of chapter ``stem``'s result ``key``."""
+    for p in PUBLISHED:
+        if (p.stem, p.key) == (stem, key):
+            return p
+    raise ValueError(f"the paper publishes no {key!r} for chapter {stem!r}")
 
 
 @dataclass(frozen=True)
 class Target:
-    key: str
+    key: str  # the column of score()
     section: str
     quantity: str
     published: float
     decimals: int = 3
 
 
+def _target(key: str, stem: str, result: str, quantity: str | None = None) -> Target:
+    p = published(stem, result)
+    return Target(key, p.section, quantity or p.quantity, p.value, p.decimals)
+
+
 TARGETS = (
-    Target("empty_optimal", "Ex. 3", "V(π*) in the empty world B0", 19.264),
-    Target("empty_random", "Ex. 3", "V(π_rand) in the empty world B0", -4.473),
-    Target("one_block_min", "9.2", "lowest one-block utility", 13.584),
-    Target("one_block_max", "9.2", "highest one-block utility", 14.873),
-    Target("one_block_n_best", "9.2", "number of best one-block worlds", 8, 0),
-    Target("one_block_best_states", "9.2", "states of the best one-block world", 100, 0),
-    Target("one_block_states_min", "9.2", "fewest states, one block", 65, 0),
-    Target("one_block_states_max", "9.2", "most states, one block", 104, 0),
-    Target("two_block_states_min", "9.3", "fewest states, two blocks", 51, 0),
-    Target("two_block_states_max", "9.3", "most states, two blocks", 143, 0),
+    _target("empty_optimal", "extension", "example3_B0_pi0"),
+    _target("empty_random", "extension", "example3_B0_rand"),
+    _target("one_block_min", "one-block", "utility_min"),
+    _target("one_block_max", "one-block", "utility_max"),
+    _target("one_block_n_best", "one-block", "n_best"),
+    _target("one_block_best_states", "one-block", "best_states"),
+    _target("one_block_states_min", "one-block", "states_min"),
+    _target("one_block_states_max", "one-block", "states_max"),
+    _target("two_block_states_min", "two-block", "states_min"),
+    _target("two_block_states_max", "two-block", "states_max"),
+    _target("two_block_max", "two-block", "utility_max"),
+    _target("two_block_min", "two-block", "utility_min"),
+    _target("two_block_best_states", "two-block", "best_states"),
+    _target("two_block_worst_states", "two-block", "worst_states"),
+    _target("two_block_classes", "two-block", "symmetry_classes", "two-block worlds left using symmetries"),
+    _target("two_block_realizations", "two-block", "symmetry_classes", "distinct two-block realizations up to a mirror"),
 )
+TWO_BLOCK = {"utility_max": "two_block_max", "utility_min": "two_block_min", "best_states": "two_block_best_states",
+             "worst_states": "two_block_worst_states", "states_min": "two_block_states_min",
+             "states_max": "two_block_states_max"}  # the two-block chapter's results -> TARGETS
+PEAK = _target("peak_blocks", "how-many-blocks", "peak_blocks")  # costly: scored for the best combinations only
+BY_KEY = {t.key: t for t in (*TARGETS, PEAK)}
 
 
 def combinations():
@@ -73,9 +105,6 @@ def combinations():
     keys = list(READINGS)
     values = [sorted(READINGS[k], key=lambda v, k=k: v != DEFAULTS[k]) for k in keys]
     return [dict(zip(keys, combo)) for combo in product(*values)]
-
-
-LITERAL = {**DEFAULTS, "states": "all", "inequalities": "literal"}  # the text as printed
 
 
 def neighbourhood():
@@ -86,6 +115,17 @@ def neighbourhood():
     return out + [dict(LITERAL)]
 
 
+def readings_in(scope: str) -> list[dict]:
+    """The combinations a scope names: ``all``, ``neighbours`` (:func:`neighbourhood`) or ``defaults`` (and the literal)."""
+    if scope == "all":
+        return combinations()
+    if scope == "neighbours":
+        return neighbourhood()
+    if scope == "defaults":
+        return [dict(DEFAULTS), dict(LITERAL)]
+    raise ValueError(f"unknown scope {scope!r}: use one of {', '.join(SCOPES)}")
+
+
 def settings(reading: dict) -> dict:
     """The keyword arguments of :mod:`robo.experiments` for one combination."""
     return dict(options=SimulatorOptions(reading["lateral"], reading["bump"], reading["states"], reading["estimate"]),
@@ -94,25 +134,52 @@ def settings(reading: dict) -> dict:
 
 
 def measure(reading: dict, gamma: float = GAMMA) -> dict:
-    """The ten text-determined quantities under one combination of readings."""
-    from .experiments import rank, world_summary
+    """Every quantity of :data:`TARGETS` under one combination of readings."""
+    from .experiments import best_worlds, extremes, rank, world_summary
     s = settings(reading)
-    empty = world_summary(World(), **s, gamma=gamma)
-    one = rank(parse_family("one-block"), **s, gamma=gamma)
-    rounded = one.utility.round(3)
-    best = one[rounded == rounded.max()]
-    two = _state_counts(reading["lateral"], reading["bump"], reading["states"])
+    with threadpool_limits(1):  # many small solves (the long-run weights): BLAS threads only get in each other's way
+        empty = world_summary(World(), **s, gamma=gamma)
+        one = rank(parse_family("one-block"), **s, gamma=gamma)
+        two = extremes(_two_block_rank(reading, gamma))
+        plain, mirrored = _realization_counts(s["options"])
+    best = best_worlds(one)
     return {"empty_optimal": empty["optimal"], "empty_random": empty["random"],
             "one_block_min": one.utility.min(), "one_block_max": one.utility.max(),
             "one_block_n_best": len(best), "one_block_best_states": int(best.n_states.iloc[0]),
             "one_block_states_min": int(one.n_states.min()), "one_block_states_max": int(one.n_states.max()),
-            "two_block_states_min": int(two.min()), "two_block_states_max": int(two.max())}
+            **{target: two[key] for key, target in TWO_BLOCK.items()},
+            "two_block_classes": _class_count(), "two_block_realizations": mirrored, "two_block_distinct": plain}
+
+
+_RANKS: dict = {}  # fingerprint -> the two-block ranking, shared by combinations that coincide
+
+
+def _two_block_rank(reading: dict, gamma: float) -> pd.DataFrame:
+    """:func:`robo.experiments.rank` of the two-block family, computed once per distinct fingerprint."""
+    from .experiments import fingerprint, rank
+    family, s = parse_family("two-block"), settings(reading)
+    key = fingerprint(family, **s, gamma=gamma)
+    if key not in _RANKS:
+        _RANKS[key] = rank(family, **s, gamma=gamma)
+    return _RANKS[key]
 
 
 @lru_cache(maxsize=None)
-def _state_counts(lateral: str, bump: str, states: str) -> np.ndarray:
-    """|S_E| of every two-block world; it does not depend on the other readings."""
-    return observe(parse_family("two-block").worlds, SimulatorOptions(lateral, bump, states)).n_states
+def _realization_counts(options: SimulatorOptions) -> tuple[int, int]:
+    """Distinct two-block realizations, plain and up to a mirror; rotations give identical ones,
+    so one world of each rotation class stands for it."""
+    from .experiments import distinct_realizations
+    from .symmetry import classes
+    worlds = parse_family("two-block").worlds
+    _, first = np.unique(classes(worlds, range(4)), return_index=True)
+    return distinct_realizations([worlds[i] for i in first], options)
+
+
+@lru_cache(maxsize=1)
+def _class_count() -> int:
+    """Classes of two-block worlds under the symmetry of the square (no reading changes it)."""
+    from .symmetry import classes
+    return int(classes(parse_family("two-block").worlds).max() + 1)
 
 
 def matches(target: Target, value: float) -> bool:
@@ -120,16 +187,170 @@ def matches(target: Target, value: float) -> bool:
     return round(float(value), target.decimals) == round(target.published, target.decimals)
 
 
-def score(readings=None, gamma: float = GAMMA, progress=None) -> pd.DataFrame:
-    """One row per combination: its readings, the ten quantities and how many match."""
-    readings = combinations() if readings is None else readings
+def score(readings=None, gamma: float = GAMMA, progress=None, cached: bool = False, peak: dict | None = None
+          ) -> pd.DataFrame:
+    """One row per combination: its readings, every quantity of :data:`TARGETS`, how many match; best first.
+
+    With ``cached``, each combination's quantities go through :mod:`robo.cache`.
+    ``peak`` (the arguments of :func:`robo.experiments.how_many_blocks` named
+    in :data:`PEAK_SETUP`) also scores Sect. 9.1's peak (column ``peak_blocks``)
+    for the combinations with the most matches; other rows hold NaN.
+    """
+    readings = combinations() if readings is None else list(readings)
     rows = []
     for reading in (readings if progress is None else progress(readings)):
-        values = measure(reading, gamma)
+        values = cache.cached(measure, reading=reading, gamma=gamma) if cached else measure(reading, gamma)
         rows.append({**reading, **values, "matches": sum(matches(t, values[t.key]) for t in TARGETS)})
     table = pd.DataFrame(rows)
     table["default"] = np.all([table[k] == v for k, v in DEFAULTS.items()], axis=0)
+    if peak is not None:
+        table["peak_blocks"] = np.nan
+        for i in np.flatnonzero(table.matches == table.matches.max()):
+            table.loc[i, "peak_blocks"] = _peak(readings[i], gamma, peak, cached)
     return table.sort_values("matches", ascending=False, kind="stable").reset_index(drop=True)
+
+
+def _peak(reading: dict, gamma: float, setup: dict, cached: bool) -> int:
+    from .experiments import how_many_blocks, mean_peak
+    if set(setup) != set(PEAK_SETUP):
+        raise ValueError(f"peak needs exactly {', '.join(PEAK_SETUP)}, got {', '.join(setup) or 'nothing'}")
+    kwargs = {**setup, **settings(reading), "gamma": gamma}
+    table = cache.cached(how_many_blocks, **kwargs) if cached else how_many_blocks(**kwargs)
+    return mean_peak(table)
+
+
+def row_of(scores: pd.DataFrame, reading: dict) -> pd.Series:
+    """The row of ``scores`` for one combination of readings."""
+    hit = scores[np.all([scores[k] == reading[k] for k in READINGS], axis=0)]
+    if hit.empty:
+        raise ValueError(f"the combination {reading} was not scored")
+    return hit.iloc[0]
+
+
+def scored_row(scores: pd.DataFrame, reading: dict, gamma: float = GAMMA, cached: bool = False) -> pd.Series:
+    """The row of ``scores`` for ``reading``, or, if it was not scored, its row of :func:`score` alone."""
+    try:
+        return row_of(scores, reading)
+    except ValueError:
+        return score([reading], gamma, cached=cached).iloc[0]
+
+
+def reproduced(scores: pd.DataFrame, key: str) -> int:
+    """How many scored combinations reproduce the published number ``key`` (a :data:`TARGETS` or :data:`PEAK` key)."""
+    column = scores[key].dropna() if key in scores else pd.Series([], dtype=float)
+    return as_printed(BY_KEY[key], column)
+
+
+def as_printed(target: Target, values) -> int:
+    """How many of ``values`` equal the published number of ``target`` at the printed precision."""
+    return int(sum(matches(target, v) for v in values))
+
+
+def verdict(scores: pd.DataFrame, key: str) -> str:
+    """A sentence, for the scorecard's note: how many combinations reproduce the published number ``key``."""
+    n, n_all, k = int(scores[key].notna().sum()), len(combinations()), reproduced(scores, key)
+    scored = f"the {n} combinations of the simulator's options scored" + ("" if n == n_all else f" (of {n_all})")
+    if k == 0:
+        lead = "no documented reading reproduces it" if n == n_all else f"none of {scored} reproduces it"
+        return f"{lead}; see the interpretations chapter"
+    default = scores[scores.default]
+    by_default = not default.empty and pd.notna(default[key].iloc[0]) and matches(BY_KEY[key], default[key].iloc[0])
+    if by_default:
+        return f"{k} of {scored} reproduce it, the defaults among them; see the interpretations chapter"
+    first = scores[[pd.notna(v) and matches(BY_KEY[key], v) for v in scores[key]]].iloc[0]
+    changes = ", ".join(f"{k}={first[k]}" for k in READINGS if first[k] != DEFAULTS[k])
+    return f"{k} of {scored} reproduce it, not the defaults (for example {changes}); see the interpretations chapter"
+
+
+def missed_elsewhere(scores: pd.DataFrame) -> str:
+    """A sentence: which numbers the defaults miss are reproduced by other combinations, and how those score."""
+    default = scores[scores.default]
+    if default.empty:
+        return "The defaults were not scored."
+    items = []
+    for t in TARGETS:
+        if matches(t, default[t.key].iloc[0]):
+            continue
+        hits = scores[[matches(t, v) for v in scores[t.key]]]
+        if len(hits):
+            items.append(f"the {t.quantity} ({t.section}, {t.published:g}) by {len(hits)} combinations, which match "
+                         f"at most {int(hits.matches.max())} of the {len(TARGETS)} numbers")
+    if not items:
+        return "No combination reproduces a number the defaults miss."
+    return f"Of the numbers the defaults miss, other combinations reproduce {'; '.join(items)}."
+
+
+def misses(row: pd.Series) -> str:
+    """The published numbers one combination (a row of :func:`score`) does not reproduce, as a phrase."""
+    missed = [f"the {t.quantity} ({t.section})" for t in TARGETS if not matches(t, row[t.key])]
+    return join(missed) if missed else "none"
+
+
+def agreement(stem: str, values: dict) -> str:
+    """Which of chapter ``stem``'s results (by key) equal the paper's at the printed precision, as a phrase."""
+    same, other = [], []
+    for key, value in values.items():
+        p = published(stem, key)
+        (same if round(float(value), p.decimals) == round(p.value, p.decimals) else other).append(f"the {p.quantity}")
+    parts = ([f"as printed: {join(same)}"] if same else []) + ([f"not as printed: {join(other)}"] if other else [])
+    return "; ".join(parts)
+
+
+def join(items) -> str:
+    """``a``, ``a and b``, ``a, b and c``."""
+    items = list(items)
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def per_target(scores: pd.DataFrame) -> pd.DataFrame:
+    """Each published number: the defaults' value and how many of the combinations scoring it reproduce it."""
+    default = scores[scores.default]
+    rows = []
+    for t in (*TARGETS, PEAK):
+        if t.key not in scores:
+            continue
+        ours = default[t.key].iloc[0] if not default.empty else np.nan
+        rows.append({"section": t.section, "quantity": t.quantity, "published": t.published, "defaults": ours,
+                     "scored": int(scores[t.key].notna().sum()), "reproduced_by": reproduced(scores, t.key)})
+    return pd.DataFrame(rows)
+
+
+def summary(scores: pd.DataFrame) -> dict:
+    """The numbers and phrases the interpretations chapter glues about ``scores``."""
+    top = scores[scores.matches == scores.matches.max()]
+    rest = scores[scores.matches < scores.matches.max()]
+    varying = [f"`{k}`" for k in READINGS if top[k].nunique() > 1]
+    default = scores[scores.default]
+    if default.empty:
+        where = "The defaults were not scored."
+    elif bool(default.matches.iloc[0] == top.matches.iloc[0]):
+        where = "The defaults are among them."
+    else:
+        where = f"The defaults are not among them: they match {int(default.matches.iloc[0])}."
+    peak = scores["peak_blocks"] if "peak_blocks" in scores else pd.Series([], dtype=float)
+    return {"n_targets": len(TARGETS), "n_combinations": len(scores), "n_all": len(combinations()),
+            "top_matches": int(top.matches.iloc[0]), "n_top": len(top),
+            "top_phrase": "one combination" if len(top) == 1 else
+            f"{len(top)} combinations, " + (f"differing only in {join(varying)}" if varying else "all alike"),
+            "defaults_verdict": where, "next_best": int(rest.matches.max()) if len(rest) else 0,
+            "n_perfect": int((scores.matches == len(TARGETS)).sum()), "missed_elsewhere": missed_elsewhere(scores),
+            "peak_scored": int(peak.notna().sum()), "peak_reproduced": reproduced(scores, PEAK.key)}
+
+
+def one_change(scores: pd.DataFrame) -> pd.DataFrame:
+    """Each single change from the defaults that was scored: the reading, its value and its numbers."""
+    rows = []
+    for key, values in READINGS.items():
+        for value in values:
+            if value == DEFAULTS[key]:
+                continue
+            try:
+                row = row_of(scores, {**DEFAULTS, key: value})
+            except ValueError:
+                continue
+            rows.append({"reading": key, "value": value, "matches": int(row.matches),
+                         **{t.key: row[t.key] for t in TARGETS}})
+    return pd.DataFrame(rows, columns=["reading", "value", "matches", *(t.key for t in TARGETS)])
 
 
 def readings_table() -> pd.DataFrame:

@@ -124,3 +124,35 @@ def matrix(values, ax=None, title: str | None = None, xlabel: str = "", ylabel: 
 
 
 HEADING_NAMES = dict(zip(HEADINGS, ("north", "east", "south", "west")))
+
+
+FIG4_RUNS = 2  # Fig. 4 shows two runs
+
+
+def blocks_figure(table, paper_runs: int = FIG4_RUNS):
+    """:func:`blocks_curve` with the first ``paper_runs`` runs drawn dotted, as many as Fig. 4 shows."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    blocks_curve(table, ax)
+    for run, rows in table[table.run < paper_runs].groupby("run"):
+        ax.plot(rows.n_blocks, rows.utility, lw=1.5, ls=":", label=f"run {run}")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def best_and_worst(table):
+    """The first and the last world of a ranking (Fig. 7), each titled with its utility and |S_E|."""
+    fig, axes = plt.subplots(1, 2, figsize=(8, 4))
+    for ax, (label, row) in zip(axes, (("best", table.iloc[0]), ("worst", table.iloc[-1]))):
+        draw_world(World(row.blocks), ax, title=f"{label}: {row.utility:.3f}, {row.n_states} states")
+    return fig
+
+
+def matches_histogram(matches, n_targets: int, ax=None):
+    """How many combinations match each number of the ``n_targets`` published numbers."""
+    ax = _axes(ax, (6, 3))
+    counts = np.bincount(np.asarray(matches, int), minlength=n_targets + 1)
+    ax.bar(np.arange(n_targets + 1), counts, color="#3b6ea5")
+    ax.set_xlabel(f"published numbers matched (of {n_targets})")
+    ax.set_ylabel("combinations")
+    ax.set_xticks(range(n_targets + 1))
+    return ax

@@ -20,7 +20,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 # Small parameters, so that every chapter executes in seconds (`make test`); `make book` uses the defaults.
-SMALL = {"runs": "2", "max_blocks": "3", "worlds_per_count": "3", "scope": "neighbours",
+SMALL = {"runs": "2", "max_blocks": "3", "worlds_per_count": "3", "scope": "defaults",
          "steps": "3000", "seeds": "2", "rank_seeds": "2", "tie_samples": "50",
          "family": "random:3:30:0", "three_block_sample": "30"}
 

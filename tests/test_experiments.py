@@ -1,10 +1,14 @@
 """Tables for the chapters: other worlds' policies evaluated over a family."""
 import numpy as np
+import pandas as pd
+import pytest
 
-from robo.blockworld import World
+from robo import experiments
+from robo.blockworld import SimulatorOptions, World
 from robo.distributed import Engine
 from robo.experiments import best_by_blocks, generalize, rank, transfer
 from robo.families import parse_family
+from robo.symmetry import classes, transform
 
 TARGET = parse_family("random:2:6:3")
 
@@ -27,3 +31,92 @@ def test_best_by_blocks_puts_each_familys_best_over_the_target():
     assert out.blocks[0] == best_one.blocks and out.n_states[0] == best_one.n_states
     assert abs(out.utility[0] - generalize(World(best_one.blocks), TARGET)) < 1e-9
     assert out.utility[1] == table.utility[0] and out.blocks[1] == table.blocks[0]
+
+
+def test_board_puts_each_one_block_world_on_its_cell():
+    table = rank(parse_family("one-block"))
+    board = experiments.board(table, "utility")
+    for row in table.itertuples():
+        (r, c), = row.blocks
+        assert board[r, c] == row.utility
+    with pytest.raises(ValueError, match="one-block worlds"):
+        experiments.board(rank(TARGET), "utility")
+
+
+def test_best_worlds_are_those_at_the_top_utility_at_the_printed_precision():
+    table = pd.DataFrame({"utility": [2.0004, 2.0001, 1.9996, 1.5]})
+    assert list(experiments.best_worlds(table).index) == [0, 1, 2]
+    assert list(experiments.best_worlds(table, decimals=4).index) == [0]
+
+
+def runs_table(utilities):
+    """A how_many_blocks-like table: run r has utilities[r][n - 1] at n blocks."""
+    return pd.DataFrame([{"run": r, "n_blocks": n + 1, "utility": u}
+                         for r, row in enumerate(utilities) for n, u in enumerate(row)])
+
+
+def test_peak_summary_reads_the_mean_and_each_run():
+    table = runs_table([[0, 3, 2, 1], [0, 1, 3, 2], [0, 1, 2, 3]])
+    summary = experiments.peak_summary(table, paper_peak=3, window=1)
+    assert summary["peak_blocks"] == experiments.mean_peak(table) == 3 and summary["peak_utility"] == 7 / 3
+    assert list(experiments.run_peaks(table)) == [2, 3, 4]
+    assert summary["share_at_paper"] == pytest.approx(1 / 3) and summary["share_near_paper"] == 1.0
+    assert (summary["window_low"], summary["window_high"]) == (2, 4) and summary["rise_and_fall"]
+    assert list(experiments.peak_counts(table).runs) == [1, 1, 1]
+    phrases = experiments.peak_phrases(summary, 3, runs=3)
+    assert phrases["note"] is None and phrases["peak_verdict"] == "matches the paper's"
+    other = experiments.peak_phrases(experiments.peak_summary(table, 2, 0), 2, runs=3)
+    assert other["peak_verdict"] == "differs from the paper's" and "peaks at 3 blocks" in other["note"]
+    edge = experiments.peak_summary(runs_table([[3, 2, 1], [3, 1, 0]]), 3, 5)
+    assert not edge["rise_and_fall"] and edge["window_low"] == 1
+    assert experiments.peak_phrases(edge, 3, 2)["shape_verdict"].startswith("does not hold")
+    with pytest.raises(ValueError, match="window must be >= 0"):
+        experiments.peak_summary(table, 3, -1)
+
+
+def test_rotations_give_one_realization_and_mirrors_one_up_to_a_mirror():
+    world = World(((1, 2), (5, 5)))
+    images = [transform(world, g) for g in range(8)]
+    assert len(set(images)) == 8
+    for estimate in ("reachable", "stationary"):
+        plain, mirrored = experiments.distinct_realizations(images, SimulatorOptions(estimate=estimate))
+        assert (plain, mirrored) == (2, 1)
+    assert experiments.distinct_realizations([world, World(((0, 0),))]) == (2, 2)
+
+
+def test_fingerprints_agree_exactly_when_the_numbers_must():
+    base = experiments.fingerprint(TARGET)
+    assert experiments.fingerprint(TARGET, SimulatorOptions(estimate="all")) == base  # the estimates coincide here
+    assert experiments.fingerprint(TARGET, SimulatorOptions(lateral="sidestep")) != base
+    assert experiments.fingerprint(TARGET, gamma=0.9) != base
+    assert rank(TARGET, SimulatorOptions(estimate="all")).equals(rank(TARGET))
+
+
+def test_extremes_closest_and_cells_text():
+    table = rank(TARGET)
+    out = experiments.extremes(table)
+    assert out["utility_max"] == table.utility.max() and out["utility_min"] == table.utility.min()
+    assert out["states_min"] <= out["worst_states"] <= out["states_max"]
+    assert experiments.closest([1.0, 2.5, 4.0], 3.0) == 2.5
+    text = experiments.with_cells(table).blocks
+    assert [World.parse(t.split()).blocks for t in text] == [tuple(sorted(b)) for b in table.blocks]
+
+
+def test_subgroup_verdict_names_the_subgroups_that_give_the_count():
+    counts = experiments.symmetry_counts(list(parse_family("one-block").worlds))
+    by_name = counts.set_index("reduction").classes
+    assert experiments.subgroup_verdict(counts, int(by_name["rotations"])).startswith("the subgroup")
+    assert experiments.subgroup_verdict(counts, 10 ** 6) == "no subgroup of it gives 1000000"
+
+
+def test_symmetry_check_and_phrases_of_the_one_block_chapter():
+    check = experiments.symmetry_check(TARGET, rank(TARGET))
+    assert check["symmetry_error"] < 1e-9 and check["n_classes"] <= len(TARGET)
+    table = rank(parse_family("one-block"))
+    phrases = experiments.one_block_phrases(table, {"n_values": 10, "n_classes": 10})
+    best = experiments.best_worlds(table)
+    assert (phrases["most_states_verdict"] == "make the best world") == (best.n_states == table.n_states.max()).any()
+    assert phrases["values_verdict"] == "one per class"
+    assert experiments.one_block_phrases(table, {"n_values": 9, "n_classes": 10})["values_verdict"] == "against 10 classes"
+    assert phrases["best_orbits"] == ("the orbit of one cell" if len(set(classes([World(b) for b in best.blocks]))) == 1
+                                      else f"{len(set(classes([World(b) for b in best.blocks])))} orbits of cells")

@@ -1,5 +1,17 @@
 """The evidence for the default readings: scoring combinations against the printed numbers."""
-from robo.interpretations import DEFAULTS, TARGETS, combinations, matches, measure, score
+import numpy as np
+import pandas as pd
+import pytest
+
+from robo import experiments
+from robo.families import parse_family
+from robo.interpretations import (BY_KEY, DEFAULTS, LITERAL, PEAK, READINGS, TARGETS, TWO_BLOCK, agreement, combinations,
+                                  matches, measure, misses, missed_elsewhere, neighbourhood, one_change, per_target, published,
+                                  readings_in, reproduced, row_of, score, scored_row, settings, summary, verdict)
+from robo.scorecard import PUBLISHED
+
+# the numbers the defaults were chosen on: the empty world, Sect. 9.2 and the state counts of Sect. 9.3
+CHOSEN_ON = [t for t in TARGETS if t.section in ("Ex. 3", "9.2") or t.key in ("two_block_states_min", "two_block_states_max")]
 
 
 def test_every_combination_is_listed_once_defaults_first():
@@ -8,14 +20,105 @@ def test_every_combination_is_listed_once_defaults_first():
     assert len(combos) == len({tuple(c.values()) for c in combos}) == 2 * 2 * 2 * 3 * 2 * 2 * 2
 
 
-def test_default_reading_matches_all_ten_numbers():
+def test_scopes_name_nested_sets_of_combinations():
+    everything = {tuple(c.values()) for c in readings_in("all")}
+    near = [tuple(c.values()) for c in readings_in("neighbours")]
+    assert near == [tuple(c.values()) for c in neighbourhood()] and set(near) <= everything
+    assert readings_in("defaults") == [DEFAULTS, LITERAL]
+    with pytest.raises(ValueError, match="unknown scope 'some'"):
+        readings_in("some")
+
+
+def test_targets_are_the_scorecards_published_numbers():
+    values = {(p.section, p.quantity): p.value for p in PUBLISHED}
+    for t in TARGETS:
+        assert t.published in values.values()
+    assert PEAK.published == published("how-many-blocks", "peak_blocks").value
+    with pytest.raises(ValueError, match="publishes no 'nothing'"):
+        published("two-block", "nothing")
+
+
+def test_default_reading_matches_the_numbers_it_was_chosen_on_and_ranks_as_the_chapter_does():
     values = measure(DEFAULTS)
-    assert all(matches(t, values[t.key]) for t in TARGETS)
+    assert all(matches(t, values[t.key]) for t in CHOSEN_ON)
+    ours = experiments.extremes(experiments.rank(parse_family("two-block"), **settings(DEFAULTS)))
+    assert {target: values[target] for target in TWO_BLOCK.values()} == {t: ours[k] for k, t in TWO_BLOCK.items()}
+    assert values["two_block_realizations"] <= values["two_block_distinct"]
 
 
 def test_literal_reading_does_not():
-    literal = {**DEFAULTS, "states": "all", "inequalities": "literal"}
-    table = score([DEFAULTS, literal])
-    assert list(table.matches) == [len(TARGETS), table.matches.iloc[1]] and table.matches.iloc[1] < len(TARGETS)
-    row = table[~table.default].iloc[0]
+    table = score([DEFAULTS, LITERAL])
+    assert list(table.default) == [True, False] and table.matches.iloc[1] < table.matches.iloc[0]
+    row = row_of(table, LITERAL)
     assert round(row.empty_optimal, 2) == 19.75 and round(row.empty_random, 2) == -4.96
+    assert row.matches == sum(matches(t, row[t.key]) for t in TARGETS)
+
+
+def test_the_peak_is_scored_for_the_best_combinations_only():
+    setup = dict(max_blocks=2, worlds_per_count=2, runs=2, seed=1)
+    table = score([LITERAL, DEFAULTS], peak=setup)
+    runs = experiments.how_many_blocks(**setup, **settings(DEFAULTS))
+    assert table.peak_blocks.iloc[0] == experiments.mean_peak(runs) and np.isnan(table.peak_blocks.iloc[1])
+    with pytest.raises(ValueError, match="peak needs exactly max_blocks, worlds_per_count, runs, seed"):
+        score([DEFAULTS], peak={"runs": 2})
+
+
+def fake_scores(values, n_rows=None):
+    """A scores table: one reading per row, ``two_block_max`` from ``values``, the first row the defaults."""
+    combos = combinations()[:n_rows or len(values)]
+    table = pd.DataFrame(combos)
+    table["two_block_max"] = values
+    for t in TARGETS:
+        if t.key != "two_block_max":
+            table[t.key] = t.published
+    table["matches"] = [sum(matches(t, r[t.key]) for t in TARGETS) for _, r in table.iterrows()]
+    table["default"] = [c == DEFAULTS for c in combos]
+    return table
+
+
+def test_verdicts_count_the_combinations_and_say_none_only_for_the_whole_grid():
+    paper = BY_KEY["two_block_max"].published
+    whole = fake_scores([paper + 1] * len(combinations()))
+    assert reproduced(whole, "two_block_max") == 0
+    assert verdict(whole, "two_block_max").startswith("no documented reading reproduces it")
+    part = fake_scores([paper + 1, paper + 1])
+    assert verdict(part, "two_block_max").startswith(f"none of the 2 combinations of the simulator's options scored "
+                                                     f"(of {len(combinations())}) reproduces it")
+    some = fake_scores([paper + 1, paper, paper + 0.0001])
+    assert reproduced(some, "two_block_max") == 2
+    assert verdict(some, "two_block_max").startswith("2 of the 3 combinations")
+    assert "not the defaults (for example ties=value-iteration)" in verdict(some, "two_block_max")
+    assert f"by 2 combinations, which match at most {len(TARGETS)} of the {len(TARGETS)}" in missed_elsewhere(some)
+    assert missed_elsewhere(fake_scores([paper, paper + 1])) == "No combination reproduces a number the defaults miss."
+
+
+def test_summary_per_target_and_misses_read_the_scores():
+    paper = BY_KEY["two_block_max"].published
+    table = fake_scores([paper + 1, paper, paper])
+    facts = summary(table)
+    assert facts["top_matches"] == len(TARGETS) == facts["n_targets"] and facts["n_top"] == 2 == facts["n_perfect"]
+    assert facts["defaults_verdict"].startswith("The defaults are not among them")
+    assert facts["top_phrase"] == "2 combinations, differing only in `precedence` and `ties`" and facts["next_best"] == len(TARGETS) - 1
+    rows = per_target(table).set_index("quantity")
+    assert rows.loc[BY_KEY["two_block_max"].quantity, "reproduced_by"] == 2
+    assert misses(table.iloc[0]) == f"the {BY_KEY['two_block_max'].quantity} (9.3)" and misses(table.iloc[1]) == "none"
+
+
+def test_one_change_lists_the_scored_single_changes():
+    table = fake_scores([0.0] * 4)  # the defaults, ties changed, precedence changed, both changed
+    out = one_change(table)
+    assert list(out.reading) == ["precedence", "ties"] and all(out.value != out.reading.map(DEFAULTS))
+    assert one_change(table.iloc[:1]).empty
+
+
+def test_a_reading_not_scored_is_scored_on_demand():
+    table = fake_scores([0.0])
+    assert scored_row(table, DEFAULTS).two_block_max == 0.0
+    with pytest.raises(ValueError, match="was not scored"):
+        row_of(table, LITERAL)
+
+
+def test_agreement_sorts_results_by_the_printed_precision():
+    assert agreement("two-block", {"states_min": 51.2, "utility_max": 11.1956}) == \
+        "as printed: the fewest states; not as printed: the utility of the best world"
+    assert agreement("two-block", {"states_max": 143}) == "as printed: the most states"
