@@ -12,9 +12,9 @@ from typing import Any, Callable
 
 from .blockworld import BUMP, ESTIMATE, HEADINGS, LATERAL, N_HEADINGS, SIZE, STATES, World
 from .families import FAMILY_HELP, parse_family
+from .interpretations import SCOPES
 from .mdp import check_gamma
 from .policies import TIE_RULES, TIES
-from .interpretations import SCOPES
 from .rewards import INEQUALITIES, PRECEDENCE
 from .scorecard import SECT_9_1
 

@@ -286,12 +286,17 @@ def misses(row: pd.Series) -> str:
     return join(missed) if missed else "none"
 
 
+def printed(stem: str, key: str, value) -> bool:
+    """Whether chapter ``stem``'s result ``key`` equals the paper's at the printed precision."""
+    p = published(stem, key)
+    return round(float(value), p.decimals) == round(p.value, p.decimals)
+
+
 def agreement(stem: str, values: dict) -> str:
     """Which of chapter ``stem``'s results (by key) equal the paper's at the printed precision, as a phrase."""
     same, other = [], []
     for key, value in values.items():
-        p = published(stem, key)
-        (same if round(float(value), p.decimals) == round(p.value, p.decimals) else other).append(f"the {p.quantity}")
+        (same if printed(stem, key, value) else other).append(f"the {published(stem, key).quantity}")
     parts = ([f"as printed: {join(same)}"] if same else []) + ([f"not as printed: {join(other)}"] if other else [])
     return "; ".join(parts)
 

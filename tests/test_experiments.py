@@ -120,3 +120,19 @@ def test_symmetry_check_and_phrases_of_the_one_block_chapter():
     assert experiments.one_block_phrases(table, {"n_values": 9, "n_classes": 10})["values_verdict"] == "against 10 classes"
     assert phrases["best_orbits"] == ("the orbit of one cell" if len(set(classes([World(b) for b in best.blocks]))) == 1
                                       else f"{len(set(classes([World(b) for b in best.blocks])))} orbits of cells")
+
+
+def test_the_chapters_figures_draw_what_they_are_given():
+    import matplotlib
+    matplotlib.use("Agg")
+    from robo import plots
+    runs = runs_table([[0, 3, 2], [0, 1, 3], [1, 2, 0]])
+    fig = plots.blocks_figure(runs, paper_runs=2)
+    dotted = [line for line in fig.axes[0].lines if line.get_linestyle() == ":"]
+    assert [list(line.get_ydata()) for line in dotted] == [[0, 3, 2], [0, 1, 3]]
+    table = rank(TARGET)
+    titles = [ax.get_title() for ax in plots.best_and_worst(table).axes]
+    assert titles == [f"best: {table.utility.iloc[0]:.3f}, {table.n_states.iloc[0]} states",
+                      f"worst: {table.utility.iloc[-1]:.3f}, {table.n_states.iloc[-1]} states"]
+    ax = plots.matches_histogram([3, 1, 3, 0], 4)
+    assert [bar.get_height() for bar in ax.patches] == [1, 1, 0, 2, 0]

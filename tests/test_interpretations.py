@@ -6,7 +6,7 @@ import pytest
 from robo import experiments
 from robo.families import parse_family
 from robo.interpretations import (BY_KEY, DEFAULTS, LITERAL, PEAK, READINGS, TARGETS, TWO_BLOCK, agreement, combinations,
-                                  matches, measure, misses, missed_elsewhere, neighbourhood, one_change, per_target, published,
+                                  matches, measure, misses, missed_elsewhere, neighbourhood, one_change, per_target, printed, published,
                                   readings_in, reproduced, row_of, score, scored_row, settings, summary, verdict)
 from robo.scorecard import PUBLISHED
 
@@ -122,3 +122,4 @@ def test_agreement_sorts_results_by_the_printed_precision():
     assert agreement("two-block", {"states_min": 51.2, "utility_max": 11.1956}) == \
         "as printed: the fewest states; not as printed: the utility of the best world"
     assert agreement("two-block", {"states_max": 143}) == "as printed: the most states"
+    assert printed("one-block", "utility_max", 14.8734) and not printed("one-block", "utility_max", 14.8736)
