@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Iterable
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .mdp import StateActionSpace, check_choice, is_integer
 
@@ -70,12 +71,13 @@ class SimulatorOptions:
     sensor_range
         How many cells a sensor sees. Default 5, as in the paper.
 
-    The defaults reproduce the empty-world utilities 19.264 and -4.473 and
-    the numbers of Sects. 9.2 and 9.3. They are not the only combination
-    that does: the others that match all ten numbers differ from them only
-    in readings that give identical numbers here (``estimate="all"``, which
-    coincides with ``"reachable"`` under the other defaults, and the tie
-    test); :mod:`robo.interpretations` scores every combination.
+    The defaults reproduce the empty-world utilities 19.264 and -4.473, the
+    numbers of Sect. 9.2 and the state counts of Sect. 9.3 (not its
+    utilities: no combination reproduces them all). They are not the only
+    combination that does: the others that score as well differ from them
+    only in readings that give identical numbers here (``estimate="all"``,
+    which coincides with ``"reachable"`` under the other defaults, and the
+    tie test); :mod:`robo.interpretations` scores every combination.
     """
 
     lateral: str = "turn"
@@ -261,6 +263,11 @@ def long_run_visits(successor: np.ndarray, free: np.ndarray) -> np.ndarray:
     stationary distribution, weighted by the chance of ending up in it.
     Shape ``(W, 256)``; transient poses get 0.
     """
+    with threadpool_limits(1):  # many small solves: BLAS threads only get in each other's way
+        return _long_run_visits(successor, free)
+
+
+def _long_run_visits(successor: np.ndarray, free: np.ndarray) -> np.ndarray:
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 

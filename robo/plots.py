@@ -82,15 +82,12 @@ def blocks_curve(table, ax=None):
     ax = _axes(ax, (6, 3.6))
     for _, run in table.groupby("run"):
         ax.plot(run.n_blocks, run.utility, color="0.7", lw=0.6, alpha=0.6)
-    stats = table.groupby("n_blocks").utility.agg(["mean", "sem", "count"])
-    from scipy.stats import t
-    half = stats["sem"] * t.ppf(0.5 + BAND / 2, stats["count"] - 1)
-    ax.fill_between(stats.index, stats["mean"] - half, stats["mean"] + half, color="#3b6ea5", alpha=0.3,
-                    label=f"{BAND:.0%} confidence band")
-    ax.plot(stats.index, stats["mean"], color="#3b6ea5", marker="o", label="mean over runs")
+    mean, low, high = confidence_band(table.groupby("n_blocks").utility)
+    ax.fill_between(mean.index, low, high, color="#3b6ea5", alpha=0.3, label=f"{BAND:.0%} confidence band")
+    ax.plot(mean.index, mean, color="#3b6ea5", marker="o", label="mean over runs")
     ax.set_xlabel("blocks in the training world")
     ax.set_ylabel("utility over the family")
-    ax.set_xticks(stats.index)
+    ax.set_xticks(mean.index)
     ax.legend(fontsize=8)
     return ax
 
