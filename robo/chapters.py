@@ -149,13 +149,13 @@ SETTINGS = (
     Parameter("ties", "exact", _choice(TIES), "how optimal actions are compared"),
 )
 def _recovered_cells() -> dict:
-    from .recover import load
+    from .recovered import load
     worlds = load().worlds
     return {name: " ".join(f"{r},{c}" for r, c in worlds[name].blocks) for name in ("fig2", "B1", "B2", "B3")}
 
 
 # The worlds of the lost figures: by default the reconstructions stored in robo/data/recovered.json
-# (see robo.recover; B1 is the best candidate found, which does not match its printed numbers).
+# (see robo.recovered; B1 is the best candidate found, which does not match its printed numbers).
 _CELLS = _recovered_cells()
 EXAMPLE_WORLDS = (
     Parameter("fig2", _CELLS["fig2"], _cells, "the sample world of Fig. 2 (reconstructed)"),
@@ -166,7 +166,7 @@ EXAMPLE_WORLDS = (
 
 
 def _recovered_tie_rule() -> str:
-    from .recover import load
+    from .recovered import load
     return load().tie_rule
 
 

@@ -135,7 +135,8 @@ def settings(reading: dict) -> dict:
 
 def measure(reading: dict, gamma: float = GAMMA) -> dict:
     """Every quantity of :data:`TARGETS` under one combination of readings."""
-    from .experiments import best_worlds, extremes, rank, world_summary
+    from .experiments import rank, world_summary
+    from .summaries import best_worlds, extremes
     s = settings(reading)
     with threadpool_limits(1):  # many small solves (the long-run weights): BLAS threads only get in each other's way
         empty = world_summary(World(), **s, gamma=gamma)
@@ -211,7 +212,8 @@ def score(readings=None, gamma: float = GAMMA, progress=None, cached: bool = Fal
 
 
 def _peak(reading: dict, gamma: float, setup: dict, cached: bool) -> int:
-    from .experiments import how_many_blocks, mean_peak
+    from .experiments import how_many_blocks
+    from .summaries import mean_peak
     if set(setup) != set(PEAK_SETUP):
         raise ValueError(f"peak needs exactly {', '.join(PEAK_SETUP)}, got {', '.join(setup) or 'nothing'}")
     kwargs = {**setup, **settings(reading), "gamma": gamma}

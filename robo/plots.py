@@ -161,7 +161,7 @@ def tie_breaking(samples: dict, cross):
     """One histogram per number of the scores of random tie-breakings (key -> array), the printed value marked.
 
     ``cross`` names and prints each number: rows with ``key``, ``number`` and ``published``
-    (:func:`robo.recover.cross_table`). Returns the Figure.
+    (:func:`robo.recovered.cross_table`). Returns the Figure.
     """
     rows = cross.set_index("key")
     fig, axes = plt.subplots(1, len(samples), figsize=(5 * len(samples), 3.2), squeeze=False)

@@ -16,7 +16,7 @@ escape. :func:`compare_extensions` reports, per training world, the share of
 family worlds where the rule does worse and the worst such change.
 
 Fig. 3, which shows the worlds of Example 2, is lost; :data:`STAND_INS` are
-the book's reconstructions (robo.recover), passed as parameters.
+the book's reconstructions (robo.recovered), passed as parameters.
 """
 from __future__ import annotations
 

@@ -110,7 +110,7 @@ def test_a_bad_parameter_inside_papermill_fails_with_a_one_line_message(tmp_path
 
 def test_the_tie_rule_defaults_to_the_stored_evidence():
     from robo.chapters import chapter
-    from robo.recover import load
+    from robo.recovered import load
     for stem in ("extension", "optimal-actions"):
         assert chapter(stem).parameter("tie_rule").default == load().tie_rule
 

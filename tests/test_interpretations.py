@@ -3,7 +3,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from robo import experiments
+from robo import experiments, summaries
 from robo.families import parse_family
 from robo.interpretations import (BY_KEY, DEFAULTS, LITERAL, PEAK, READINGS, TARGETS, TWO_BLOCK, agreement, combinations,
                                   matches, measure, misses, missed_elsewhere, neighbourhood, one_change, per_target, printed, published,
@@ -41,7 +41,7 @@ def test_targets_are_the_scorecards_published_numbers():
 def test_default_reading_matches_the_numbers_it_was_chosen_on_and_ranks_as_the_chapter_does():
     values = measure(DEFAULTS)
     assert all(matches(t, values[t.key]) for t in CHOSEN_ON)
-    ours = experiments.extremes(experiments.rank(parse_family("two-block"), **settings(DEFAULTS)))
+    ours = summaries.extremes(experiments.rank(parse_family("two-block"), **settings(DEFAULTS)))
     assert {target: values[target] for target in TWO_BLOCK.values()} == {t: ours[k] for k, t in TWO_BLOCK.items()}
     assert values["two_block_realizations"] <= values["two_block_distinct"]
 
@@ -58,7 +58,7 @@ def test_the_peak_is_scored_for_the_best_combinations_only():
     setup = dict(max_blocks=2, worlds_per_count=2, runs=2, seed=1)
     table = score([LITERAL, DEFAULTS], peak=setup)
     runs = experiments.how_many_blocks(**setup, **settings(DEFAULTS))
-    assert table.peak_blocks.iloc[0] == experiments.mean_peak(runs) and np.isnan(table.peak_blocks.iloc[1])
+    assert table.peak_blocks.iloc[0] == summaries.mean_peak(runs) and np.isnan(table.peak_blocks.iloc[1])
     with pytest.raises(ValueError, match="peak needs exactly max_blocks, worlds_per_count, runs, seed"):
         score([DEFAULTS], peak={"runs": 2})
 

@@ -2,19 +2,19 @@
 import pandas as pd
 import pytest
 
-from robo import experiments
+from robo import experiments, three_block
 from robo.blockworld import World
 from robo.chapters import chapter
 from robo.families import parse_family
 
 
 def test_the_record_names_its_family_settings_and_machine():
-    record = experiments.three_block_record()
+    record = three_block.three_block_record()
     assert len(parse_family(record["family"])) == record["n_worlds"]
     assert record["cpus"] >= 1 and record["best"][0]["rank"] == 1
     defaults = chapter("three-block").defaults
-    assert experiments.matches_record(record, defaults)
-    assert not experiments.matches_record(record, {**defaults, "gamma": 0.9})
+    assert three_block.matches_record(record, defaults)
+    assert not three_block.matches_record(record, {**defaults, "gamma": 0.9})
 
 
 def test_best_over_evaluates_each_world_over_the_family():
@@ -31,13 +31,13 @@ def test_best_over_evaluates_each_world_over_the_family():
 
 def test_trend_verdict_and_notes_follow_the_numbers():
     rising = pd.DataFrame({"utility": [7.2, 7.8, 8.1]})
-    assert experiments.trend_verdict(rising).startswith("More blocks train better")
-    assert experiments.trend_verdict(rising.assign(utility=[7.2, 8.2, 8.1])).startswith("The order is not monotone")
-    record = experiments.three_block_record()
+    assert three_block.trend_verdict(rising).startswith("More blocks train better")
+    assert three_block.trend_verdict(rising.assign(utility=[7.2, 8.2, 8.1])).startswith("The order is not monotone")
+    record = three_block.three_block_record()
     trend = rising.copy()
     trend.attrs["recorded_utility"] = 8.1004
-    notes = experiments.recorded_trend_notes(trend, record, chapter("three-block").defaults)
+    notes = three_block.recorded_trend_notes(trend, record, chapter("three-block").defaults)
     assert notes["check"].endswith("8.100, as recorded.") and notes["settings"] == ""
     trend.attrs["recorded_utility"] = 8.2
-    notes = experiments.recorded_trend_notes(trend, record, {**chapter("three-block").defaults, "far": 2})
+    notes = three_block.recorded_trend_notes(trend, record, {**chapter("three-block").defaults, "far": 2})
     assert notes["check"].endswith("where the record has 8.200.") and "differ" in notes["settings"]
