@@ -105,13 +105,13 @@ def best_by_blocks(family: Family, table: pd.DataFrame, sources: Sequence[str] =
     ``family``). Does Sect. 9.1's trend, better with more blocks up to three,
     hold? Compare the utilities down the table.
     """
-    rows = _best_over(family, sources, (), options, reward, ties, gamma, engine)
+    rows = best_over(family, sources, (), options, reward, ties, gamma, engine)
     top = table.iloc[0]
     rows.append({"source": family.name, "blocks": top.blocks, "n_states": int(top.n_states), "utility": float(top.utility)})
-    return _by_blocks(rows)
+    return by_blocks(rows)
 
 
-def _best_over(family, sources, extra, options, reward, ties, gamma, engine=None) -> list[dict]:
+def best_over(family, sources, extra, options, reward, ties, gamma, engine=None) -> list[dict]:
     """Rows of the best world of each source family, then of each ``(name, world)`` of ``extra``, over ``family``."""
     best = [World(rank(parse_family(name), options, reward, ties, gamma).iloc[0].blocks) for name in sources]
     names = list(sources) + [name for name, _ in extra]
@@ -120,7 +120,8 @@ def _best_over(family, sources, extra, options, reward, ties, gamma, engine=None
              "utility": float(moved.utility[i])} for name, i in zip(names, np.argsort(moved.world.to_numpy()))]
 
 
-def _by_blocks(rows) -> pd.DataFrame:
+def by_blocks(rows) -> pd.DataFrame:
+    """Rows of :func:`best_over` as a table, with each world's ``n_blocks``."""
     out = pd.DataFrame(rows)
     out.insert(1, "n_blocks", [len(b) for b in out.blocks])
     return out

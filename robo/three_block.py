@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 
 from .blockworld import SimulatorOptions, World
-from .experiments import DEFAULT_OPTIONS, DEFAULT_REWARD, _best_over, _by_blocks
+from .experiments import DEFAULT_OPTIONS, DEFAULT_REWARD, best_over, by_blocks
 from .families import parse_family
 from .mdp import GAMMA
 from .rewards import RewardFunction
@@ -36,7 +36,7 @@ def recorded_trend(sources: Sequence[str] = ("one-block", "two-block"), options:
     record = three_block_record()
     family = parse_family(record["family"])
     top = World.parse(record["best"][0]["blocks"].split())
-    out = _by_blocks(_best_over(family, sources, [(f"{family.name} (recorded best)", top)], options, reward, ties,
+    out = by_blocks(best_over(family, sources, [(f"{family.name} (recorded best)", top)], options, reward, ties,
                                 gamma))
     out.attrs.update(seconds=time.perf_counter() - start, recorded_utility=record["best"][0]["utility"])
     return out

@@ -20,7 +20,7 @@ def test_the_record_names_its_family_settings_and_machine():
 def test_best_over_evaluates_each_world_over_the_family():
     family = parse_family("random:3:12:4")
     extra = World(((1, 1), (4, 6), (6, 2)))
-    rows = experiments._best_over(family, ("one-block",), [("extra", extra)], experiments.DEFAULT_OPTIONS,
+    rows = experiments.best_over(family, ("one-block",), [("extra", extra)], experiments.DEFAULT_OPTIONS,
                                   experiments.DEFAULT_REWARD, "exact", 0.95)
     best_one = World(experiments.rank(parse_family("one-block")).iloc[0].blocks)
     assert [r["source"] for r in rows] == ["one-block", "extra"]
