@@ -42,7 +42,7 @@ from .families import parse_family
 from .mdp import GAMMA
 from .policies import TIES
 from .rewards import INEQUALITIES, PRECEDENCE, RewardFunction
-from .scorecard import PUBLISHED
+from .scorecard import PUBLISHED, join_and
 
 READINGS = {"lateral": LATERAL, "bump": BUMP, "states": STATES, "estimate": ESTIMATE,
             "inequalities": INEQUALITIES, "precedence": PRECEDENCE, "ties": TIES}
@@ -285,7 +285,7 @@ def missed_elsewhere(scores: pd.DataFrame) -> str:
 def misses(row: pd.Series) -> str:
     """The published numbers one combination (a row of :func:`score`) does not reproduce, as a phrase."""
     missed = [f"the {t.quantity} ({t.section})" for t in TARGETS if not matches(t, row[t.key])]
-    return join(missed) if missed else "none"
+    return join_and(missed) if missed else "none"
 
 
 def printed(stem: str, key: str, value) -> bool:
@@ -299,14 +299,9 @@ def agreement(stem: str, values: dict) -> str:
     same, other = [], []
     for key, value in values.items():
         (same if printed(stem, key, value) else other).append(f"the {published(stem, key).quantity}")
-    parts = ([f"as printed: {join(same)}"] if same else []) + ([f"not as printed: {join(other)}"] if other else [])
+    parts = (([f"as printed: {join_and(same)}"] if same else [])
+             + ([f"not as printed: {join_and(other)}"] if other else []))
     return "; ".join(parts)
-
-
-def join(items) -> str:
-    """``a``, ``a and b``, ``a, b and c``."""
-    items = list(items)
-    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
 def per_target(scores: pd.DataFrame) -> pd.DataFrame:
@@ -338,7 +333,7 @@ def summary(scores: pd.DataFrame) -> dict:
     return {"n_targets": len(TARGETS), "n_combinations": len(scores), "n_all": len(combinations()),
             "top_matches": int(top.matches.iloc[0]), "n_top": len(top),
             "top_phrase": "one combination" if len(top) == 1 else
-            f"{len(top)} combinations, " + (f"differing only in {join(varying)}" if varying else "all alike"),
+            f"{len(top)} combinations, " + (f"differing only in {join_and(varying)}" if varying else "all alike"),
             "defaults_verdict": where, "next_best": int(rest.matches.max()) if len(rest) else 0,
             "n_perfect": int((scores.matches == len(TARGETS)).sum()), "missed_elsewhere": missed_elsewhere(scores),
             "peak_scored": int(peak.notna().sum()), "peak_reproduced": reproduced(scores, PEAK.key)}

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .scorecard import join_and
+
 RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
 TABLES = ("two_block", "two_block_symmetry", "value_iteration", "evaluation", "scaling", "memory")
 STAGES = ("build", "solve", "cross-evaluation")
@@ -236,7 +238,9 @@ def missed_bounds(table: pd.DataFrame, numbers: dict, median_k: float, large_gfl
         parts.append(
             f"Batched evaluation reaches {numbers['lowrank_small']:.1f}×, {numbers['lowrank_mid']:.1f}× and "
             f"{numbers['lowrank_big']:.1f}× against the per-pair loop ({numbers['small_pairs']:,}, "
-            f"{numbers['mid_pairs']:,} and {numbers['big_pairs']:,} pairs), short of 20×. What bounds it is Python "
+            f"{numbers['mid_pairs']:,} and {numbers['big_pairs']:,} pairs), short of 20× on "
+            + join_and([f"{numbers[size + '_pairs']:,}" for size in ("small", "mid", "big")
+                     if f"lowrank_{size}" in by_key]) + " pairs. What bounds it is Python "
             f"and numpy overhead per call, not arithmetic: each pair is a small k×k solve (k = {median_k:.0f} at the "
             f"median), and at {numbers['lowrank_big_rate']:,.0f} pairs per second these solves do about "
             f"{gflops:.2f} GFLOP/s ({lu_flops(median_k):,.0f} flops each)"

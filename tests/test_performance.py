@@ -76,6 +76,9 @@ def test_target_table_says_met_or_not_from_the_numbers():
     gflops = slow["lowrank_big_rate"] * (2 / 3 * 17 ** 3 + 2 * 17 ** 2) / 1e9
     assert "9.0×, 15.0× and 18.0×" in text and f"{gflops:.2f} GFLOP/s" in text and "10.0 GFLOP/s" in text
     assert "The ratio grows with the pair set" in text and f"{slow['pmdp_sweeps']:.0f} sweeps" in text
+    assert f"short of 20× on {slow['small_pairs']:,}, {slow['mid_pairs']:,} and {slow['big_pairs']:,} pairs" in text
+    some = {**slow, "lowrank_mid": 25.0, "lowrank_big": 30.0}
+    assert f"short of 20× on {some['small_pairs']:,} pairs." in missed_bounds(target_table(some, machine), some, 17)
     done = {**n, "lowrank_small": 25.0, "lowrank_mid": 25.0, "lowrank_big": 25.0, "pmdp_speedup": 6.0}
     assert missed_bounds(target_table(done, machine), done, median_k=17) == ""
 
