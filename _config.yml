@@ -43,6 +43,7 @@ sphinx:
     nb_merge_streams: true
     html_context:
       default_mode: light
+    html_extra_path: [book/favicon.ico]  # the root page only redirects; browsers ask it for /favicon.ico
     html_show_sourcelink: false
     html_show_copyright: false
     html_last_updated_fmt: ""

@@ -39,6 +39,11 @@ def pages(html: Path):
                   if p.name not in ("genindex.html", "search.html") and "_static" not in p.parts)
 
 
+def test_the_root_serves_a_favicon(html):
+    # the root index.html only redirects, so a browser asks the server for /favicon.ico
+    assert (html / "favicon.ico").read_bytes()[:4] == b"\x00\x00\x01\x00", "an ICO file"
+
+
 def test_no_page_loads_anything_from_the_network(html):
     pattern = re.compile(r"""<(?:script|link|img)[^>]+(?:src|href)=["'](https?:)?//""")
     for page in pages(html):
