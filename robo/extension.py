@@ -47,7 +47,7 @@ from functools import lru_cache
 import numpy as np
 
 from .blockworld import SENSORS, decode
-from .mdp import Environment, check_choice, check_policy
+from .mdp import Environment, check_choice, check_policy, is_integer
 
 RULES = ("uniform", "similar")
 DISTANCES = ("l1", "linf", "l2")
@@ -72,7 +72,7 @@ class Extension:
     def __post_init__(self):
         check_choice("rule", self.rule, RULES)
         check_choice("distance", self.distance, DISTANCES)
-        if isinstance(self.k, bool) or not isinstance(self.k, (int, np.integer)) or self.k < 1:
+        if not is_integer(self.k) or self.k < 1:
             raise ValueError(f"k must be an integer >= 1, got {self.k!r}")
 
     @property

@@ -73,7 +73,7 @@ from threadpoolctl import threadpool_limits
 from . import batch, chapters, symmetry
 from .blockworld import N_POSES, SimulatorOptions, World
 from .families import Family, parse_family
-from .mdp import GAMMA, check_gamma, utility, value_iteration
+from .mdp import GAMMA, check_gamma, is_integer, utility, value_iteration
 from .policies import extend, random_optimal_policy, random_policy
 from .realization import observe, realize
 from .rewards import RewardFunction
@@ -212,7 +212,7 @@ class QLearningResult:
 
 def _check_seeds(seeds) -> tuple[int, ...]:
     seeds = tuple(seeds)
-    if not seeds or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0 for s in seeds):
+    if not seeds or any(not is_integer(s) or s < 0 for s in seeds):
         raise ValueError(f"seeds must be a non-empty list of integers >= 0, got {seeds!r}")
     return tuple(int(s) for s in seeds)
 

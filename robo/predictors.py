@@ -65,7 +65,7 @@ from scipy import stats
 from . import batch, symmetry
 from .blockworld import SIZE, SimulatorOptions, World
 from .families import Family, parse_family
-from .mdp import GAMMA
+from .mdp import GAMMA, is_integer
 from .realization import Realizations, observe
 from .rewards import RewardFunction
 
@@ -293,7 +293,7 @@ def held_out_predictions(X, y, groups=None, folds: int = 5, seed: int = 0, alpha
     X, y = np.asarray(X, float), np.asarray(y, float)
     labels = np.arange(y.size) if groups is None else np.unique(np.asarray(groups), return_inverse=True)[1]
     n_groups = labels.max() + 1 if labels.size else 0
-    if isinstance(folds, bool) or not isinstance(folds, (int, np.integer)) or not 2 <= folds <= n_groups:
+    if not is_integer(folds) or not 2 <= folds <= n_groups:
         raise ValueError(f"folds must be an integer from 2 to the number of groups ({n_groups}), got {folds!r}")
     order = np.random.default_rng(seed).permutation(n_groups)
     fold_of_group = np.empty(n_groups, np.int64)
