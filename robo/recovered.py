@@ -21,7 +21,7 @@ from .policies import TIE_RULES
 from .realization import observe, realize
 from .recover import (CROSS_TARGETS, TARGET, TARGETS, WORLDS, Settings, _world, distance, n_classes, numbers,
                       policy_of, residuals, score)
-from .scorecard import join_and
+from .scorecard import PUBLISHED, join_and
 
 DATA = "recovered.json"
 
@@ -53,35 +53,38 @@ def load(path=None) -> Recovered:
 
 
 # Every cell of Example 1 and Tables (1), (2) and Example 3 that needs a lost world:
-# (scorecard key, section, row, column, world scored in, policy, its source world, published).
-CELLS = (
-    ("fig2_optimal", "Ex. 1", "Fig. 2", "π*", "fig2", "own_optimal", "fig2", 18.511),
-    ("fig2_random", "Ex. 1", "Fig. 2", "π_rand", "fig2", "random", "fig2", -4.712),
-    ("table1_B1_pi1", "Table (1)", "B1", "π1*", "B1", "optimal", "B1", 18.448),
-    ("table1_B1_own", "Table (1)", "B1", "πi*", "B1", "own_optimal", "B1", 18.448),
-    ("table1_B1_rand", "Table (1)", "B1", "πi_rand", "B1", "random", "B1", -6.060),
-    ("table1_B2_pi1", "Table (1)", "B2", "π1*", "B2", "optimal", "B1", 15.190),
-    ("table1_B2_own", "Table (1)", "B2", "πi*", "B2", "own_optimal", "B2", 18.877),
-    ("table1_B2_rand", "Table (1)", "B2", "πi_rand", "B2", "random", "B2", -4.873),
-    ("table1_B3_pi1", "Table (1)", "B3", "π1*", "B3", "optimal", "B1", 3.081),
-    ("table1_B3_own", "Table (1)", "B3", "πi*", "B3", "own_optimal", "B3", 18.951),
-    ("table1_B3_rand", "Table (1)", "B3", "πi_rand", "B3", "random", "B3", -3.678),
-    ("table2_B1_pi1", "Table (2)", "B1", "π1^rand*", "B1", "random_optimal", "B1", 18.448),
-    ("table2_B1_own", "Table (2)", "B1", "πi*", "B1", "own_optimal", "B1", 18.448),
-    ("table2_B1_rand", "Table (2)", "B1", "πi_rand", "B1", "random", "B1", -6.060),
-    ("table2_B2_pi1", "Table (2)", "B2", "π1^rand*", "B2", "random_optimal", "B1", 15.166),
-    ("table2_B2_own", "Table (2)", "B2", "πi*", "B2", "own_optimal", "B2", 18.877),
-    ("table2_B2_rand", "Table (2)", "B2", "πi_rand", "B2", "random", "B2", -4.873),
-    ("table2_B3_pi1", "Table (2)", "B3", "π1^rand*", "B3", "random_optimal", "B1", 3.202),
-    ("table2_B3_own", "Table (2)", "B3", "πi*", "B3", "own_optimal", "B3", 18.951),
-    ("table2_B3_rand", "Table (2)", "B3", "πi_rand", "B3", "random", "B3", -3.678),
-    ("example3_B2_pi2", "Ex. 3", "B2", "π2*", "B2", "optimal", "B2", 18.877),
-    ("example3_B2_pi0", "Ex. 3", "B2", "π0*", "B2", "optimal", "B0", 9.360),
-    ("example3_B2_rand", "Ex. 3", "B2", "πi_rand", "B2", "random", "B2", -4.873),
-    ("example3_B0_pi2", "Ex. 3", "B0", "π2*", "B0", "optimal", "B2", 19.264),
-    ("example3_B0_pi0", "Ex. 3", "B0", "π0*", "B0", "optimal", "B0", 19.264),
-    ("example3_B0_rand", "Ex. 3", "B0", "πi_rand", "B0", "random", "B0", -4.473),
+# (scorecard key, section, row, column, world scored in, policy, its source world).
+_LAYOUT = (
+    ("fig2_optimal", "Ex. 1", "Fig. 2", "π*", "fig2", "own_optimal", "fig2"),
+    ("fig2_random", "Ex. 1", "Fig. 2", "π_rand", "fig2", "random", "fig2"),
+    ("table1_B1_pi1", "Table (1)", "B1", "π1*", "B1", "optimal", "B1"),
+    ("table1_B1_own", "Table (1)", "B1", "πi*", "B1", "own_optimal", "B1"),
+    ("table1_B1_rand", "Table (1)", "B1", "πi_rand", "B1", "random", "B1"),
+    ("table1_B2_pi1", "Table (1)", "B2", "π1*", "B2", "optimal", "B1"),
+    ("table1_B2_own", "Table (1)", "B2", "πi*", "B2", "own_optimal", "B2"),
+    ("table1_B2_rand", "Table (1)", "B2", "πi_rand", "B2", "random", "B2"),
+    ("table1_B3_pi1", "Table (1)", "B3", "π1*", "B3", "optimal", "B1"),
+    ("table1_B3_own", "Table (1)", "B3", "πi*", "B3", "own_optimal", "B3"),
+    ("table1_B3_rand", "Table (1)", "B3", "πi_rand", "B3", "random", "B3"),
+    ("table2_B1_pi1", "Table (2)", "B1", "π1^rand*", "B1", "random_optimal", "B1"),
+    ("table2_B1_own", "Table (2)", "B1", "πi*", "B1", "own_optimal", "B1"),
+    ("table2_B1_rand", "Table (2)", "B1", "πi_rand", "B1", "random", "B1"),
+    ("table2_B2_pi1", "Table (2)", "B2", "π1^rand*", "B2", "random_optimal", "B1"),
+    ("table2_B2_own", "Table (2)", "B2", "πi*", "B2", "own_optimal", "B2"),
+    ("table2_B2_rand", "Table (2)", "B2", "πi_rand", "B2", "random", "B2"),
+    ("table2_B3_pi1", "Table (2)", "B3", "π1^rand*", "B3", "random_optimal", "B1"),
+    ("table2_B3_own", "Table (2)", "B3", "πi*", "B3", "own_optimal", "B3"),
+    ("table2_B3_rand", "Table (2)", "B3", "πi_rand", "B3", "random", "B3"),
+    ("example3_B2_pi2", "Ex. 3", "B2", "π2*", "B2", "optimal", "B2"),
+    ("example3_B2_pi0", "Ex. 3", "B2", "π0*", "B2", "optimal", "B0"),
+    ("example3_B2_rand", "Ex. 3", "B2", "πi_rand", "B2", "random", "B2"),
+    ("example3_B0_pi2", "Ex. 3", "B0", "π2*", "B0", "optimal", "B2"),
+    ("example3_B0_pi0", "Ex. 3", "B0", "π0*", "B0", "optimal", "B0"),
+    ("example3_B0_rand", "Ex. 3", "B0", "πi_rand", "B0", "random", "B0"),
 )
+_PRINTED = {p.key: p.value for p in PUBLISHED if p.stem in ("utility", "extension", "optimal-actions")}
+# ... and the number the paper prints there, from the scorecard (one source for the printed numbers)
+CELLS = tuple((*cell, _PRINTED[cell[0]]) for cell in _LAYOUT)
 
 
 def examples_table(recovered: Recovered | None = None, settings: Settings = Settings()) -> pd.DataFrame:
