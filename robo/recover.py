@@ -64,6 +64,7 @@ from .mdp import ACCURACY, GAMMA, utility, value_iteration
 from .policies import TIE_RULES, extend, optimal_policy, random_optimal_policy, random_policy, restrict
 from .realization import Realization, observe, realize
 from .rewards import RewardFunction
+from .scorecard import PUBLISHED
 from .symmetry import CELL_PERMUTATIONS, transform
 
 FIGURES = ("fig2", "fig3", "all")
@@ -102,21 +103,26 @@ class Target:
         return round(float(value), self.decimals) == round(self.published, self.decimals)
 
 
+def printed_value(key: str) -> float:
+    """The number the paper prints for scorecard row ``key`` (one source: :data:`robo.scorecard.PUBLISHED`)."""
+    return next(p.value for p in PUBLISHED if p.key == key)
+
+
 TARGETS = (
-    Target("fig2_optimal", "Ex. 1", "fig2", "optimal", "fig2", 18.511),
-    Target("fig2_random", "Ex. 1", "fig2", "random", "fig2", -4.712),
-    Target("B1_optimal", "Table (1)", "B1", "optimal", "B1", 18.448),
-    Target("B1_random", "Table (1)", "B1", "random", "B1", -6.060),
-    Target("B2_optimal", "Table (1)", "B2", "optimal", "B2", 18.877),
-    Target("B2_random", "Table (1)", "B2", "random", "B2", -4.873),
-    Target("B3_optimal", "Table (1)", "B3", "optimal", "B3", 18.951),
-    Target("B3_random", "Table (1)", "B3", "random", "B3", -3.678),
-    Target("pi1_in_B2", "Table (1)", "B2", "optimal", "B1", 15.190),
-    Target("pi1_in_B3", "Table (1)", "B3", "optimal", "B1", 3.081),
-    Target("pi1_rand_in_B2", "Table (2)", "B2", "random_optimal", "B1", 15.166),
-    Target("pi1_rand_in_B3", "Table (2)", "B3", "random_optimal", "B1", 3.202),
-    Target("pi0_in_B2", "Ex. 3", "B2", "optimal", "B0", 9.360),
-    Target("pi2_in_B0", "Ex. 3", "B0", "optimal", "B2", 19.264),
+    Target("fig2_optimal", "Ex. 1", "fig2", "optimal", "fig2", printed_value("fig2_optimal")),
+    Target("fig2_random", "Ex. 1", "fig2", "random", "fig2", printed_value("fig2_random")),
+    Target("B1_optimal", "Table (1)", "B1", "optimal", "B1", printed_value("table1_B1_own")),
+    Target("B1_random", "Table (1)", "B1", "random", "B1", printed_value("table1_B1_rand")),
+    Target("B2_optimal", "Table (1)", "B2", "optimal", "B2", printed_value("table1_B2_own")),
+    Target("B2_random", "Table (1)", "B2", "random", "B2", printed_value("table1_B2_rand")),
+    Target("B3_optimal", "Table (1)", "B3", "optimal", "B3", printed_value("table1_B3_own")),
+    Target("B3_random", "Table (1)", "B3", "random", "B3", printed_value("table1_B3_rand")),
+    Target("pi1_in_B2", "Table (1)", "B2", "optimal", "B1", printed_value("table1_B2_pi1")),
+    Target("pi1_in_B3", "Table (1)", "B3", "optimal", "B1", printed_value("table1_B3_pi1")),
+    Target("pi1_rand_in_B2", "Table (2)", "B2", "random_optimal", "B1", printed_value("table2_B2_pi1")),
+    Target("pi1_rand_in_B3", "Table (2)", "B3", "random_optimal", "B1", printed_value("table2_B3_pi1")),
+    Target("pi0_in_B2", "Ex. 3", "B2", "optimal", "B0", printed_value("example3_B2_pi0")),
+    Target("pi2_in_B0", "Ex. 3", "B0", "optimal", "B2", printed_value("example3_B0_pi2")),
 )
 TARGET = {t.key: t for t in TARGETS}
 

@@ -20,8 +20,8 @@ from .mdp import value_iteration
 from .policies import TIE_RULES
 from .realization import observe, realize
 from .recover import (CROSS_TARGETS, TARGET, TARGETS, WORLDS, Settings, _world, distance, n_classes, numbers,
-                      policy_of, residuals, score)
-from .scorecard import PUBLISHED, join_and
+                      policy_of, printed_value, residuals, score)
+from .scorecard import join_and
 
 DATA = "recovered.json"
 
@@ -82,9 +82,8 @@ _LAYOUT = (
     ("example3_B0_pi0", "Ex. 3", "B0", "π0*", "B0", "optimal", "B0"),
     ("example3_B0_rand", "Ex. 3", "B0", "πi_rand", "B0", "random", "B0"),
 )
-_PRINTED = {p.key: p.value for p in PUBLISHED if p.stem in ("utility", "extension", "optimal-actions")}
 # ... and the number the paper prints there, from the scorecard (one source for the printed numbers)
-CELLS = tuple((*cell, _PRINTED[cell[0]]) for cell in _LAYOUT)
+CELLS = tuple((*cell, printed_value(cell[0])) for cell in _LAYOUT)
 
 
 def examples_table(recovered: Recovered | None = None, settings: Settings = Settings()) -> pd.DataFrame:
