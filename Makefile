@@ -13,7 +13,10 @@ $(STAMP): requirements.txt pyproject.toml
 	$(BIN)/python -m pip install --quiet --no-deps -e .
 	@touch $@
 
+# The import contract (pyproject.toml, DESIGN.md) and the linter first, then the tests.
 test: $(STAMP)
+	$(BIN)/lint-imports
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
 # Execute every chapter with papermill, then build _build/html (offline, warnings as errors).

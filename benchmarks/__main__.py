@@ -75,7 +75,8 @@ def _plot(table, out: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from robo.performance import plot_scaling
+
+    from robo.book.performance import plot_scaling
     ax = plot_scaling(table)
     ax.set_title("robo rank: seconds per stage")
     for ext in ("png", "svg"):

@@ -1,6 +1,6 @@
 """The straightforward numpy implementation of the two-block experiment: the benchmarks' baseline.
 
-What one writes first, and what Issue 4 measures robo against: realizations
+What one writes first, and what the benchmarks measure robo against: realizations
 built pose by pose in Python, value iteration one world at a time, and, for
 each world, one batched ``numpy.linalg.solve`` of all the policies evaluated
 in it. It shares no code with robo (the simulator, the reward, the symmetry

@@ -12,10 +12,10 @@ import time
 
 import numpy as np
 
-from robo import batch
-from robo.extension import SIMILAR, UNIFORM, Extension, extend_family
-from robo.families import parse_family
-from robo.realization import observe
+from robo.blockworld.extension import SIMILAR, UNIFORM, Extension, extend_family
+from robo.blockworld.families import parse_family
+from robo.blockworld.realization import observe
+from robo.engine import batch
 
 RULES = (UNIFORM, SIMILAR, Extension("similar", "linf"), Extension("similar", "l1", 3))
 

@@ -14,9 +14,9 @@ import gymnasium
 import numpy as np
 
 import robo  # noqa: F401  (registers robo/Blockworld-v0)
-from robo.blockworld import World
-from robo.gym_env import BlockworldEnv
-from robo.learning import QLearningSettings, learn
+from robo.beyond.learning import QLearningSettings, learn
+from robo.blockworld.gym_env import BlockworldEnv
+from robo.blockworld.simulator import World
 
 WORLD = World(((3, 3),))
 

@@ -88,8 +88,9 @@ def machine_info() -> dict:
     import scipy
     from threadpoolctl import threadpool_info
     try:
-        import mdptoolbox  # noqa: F401
         from importlib.metadata import version
+
+        import mdptoolbox  # noqa: F401
         toolbox = version("pymdptoolbox")
     except ImportError:
         toolbox = None

@@ -1,7 +1,7 @@
 """Side-by-side measurements behind the choices of robo.recover (run: python benchmarks/recover.py [--quick]).
 
 1. Throughput: candidate layouts scored per second on a world's own two
-   numbers, one at a time (plain path) and batched (robo.recover.Objective)
+   numbers, one at a time (plain path) and batched (robo.paper.recover.Objective)
    at several batch sizes.
 2. Search: evaluations and seconds until the first layout matching Fig. 2's
    two printed numbers, by exhaustive enumeration (block counts 0, 1, ...)
@@ -12,11 +12,11 @@ import time
 
 import numpy as np
 
-from robo.families import random_worlds
-from robo.mdp import utility, value_iteration
-from robo.policies import random_policy
-from robo.realization import realize
-from robo.recover import Objective, anneal, exhaustive
+from robo.blockworld.families import random_worlds
+from robo.blockworld.realization import realize
+from robo.formalism.mdp import utility, value_iteration
+from robo.formalism.policies import random_policy
+from robo.paper.recover import Objective, anneal, exhaustive
 
 quick = "--quick" in sys.argv
 rng = np.random.default_rng(0)

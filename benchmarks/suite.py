@@ -1,4 +1,4 @@
-"""The five benchmarks of Issue 4, and the memory check; each returns a tidy table.
+"""The five benchmarks and the memory check; each returns a tidy table.
 
 Every table is measured side by side in one run. Times are wall-clock medians
 over the stated number of repeats; a time marked ``extrapolated`` was measured
@@ -14,10 +14,11 @@ import numpy as np
 import pandas as pd
 from threadpoolctl import threadpool_limits
 
-from robo import batch, symmetry
-from robo.families import parse_family
-from robo.mdp import ACCURACY, GAMMA, value_iteration
-from robo.realization import observe
+from robo.blockworld import symmetry
+from robo.blockworld.families import parse_family
+from robo.blockworld.realization import observe
+from robo.engine import batch
+from robo.formalism.mdp import ACCURACY, GAMMA, value_iteration
 
 from . import baseline
 from .harness import measure, robo_command, run_process, run_python
@@ -225,7 +226,7 @@ def value_iteration_table(cfg: Config) -> pd.DataFrame:
     loop_err = max(float(np.abs(res.v - v_star[s]).max()) for res, s in zip(loop.result, segments))
     note = "" if W == len(worlds) else f"extrapolated from {W} of {len(worlds)} worlds"
     rows = [
-        {"implementation": "robo.batch.value_iteration (union of all 2016, one sweep loop)", "seconds": robo.median,
+        {"implementation": "robo.engine.batch.value_iteration (union of all 2016, one sweep loop)", "seconds": robo.median,
          "repeats": robo.repeats, "sweeps_median": float(np.median(sol.iterations)),
          "sweeps_max": int(sol.iterations.max()), "max_error_vs_exact": robo_err,
          "stopping_rule": "per world: sup |v_k - v_k-1| < 1e-6 (the paper's)", "note": ""},
@@ -244,7 +245,7 @@ def value_iteration_table(cfg: Config) -> pd.DataFrame:
          "note": note + ("; " if note else "") + "same sweeps, same values: the like-for-like comparison"},
         {"implementation": "pymdptoolbox ValueIteration, construction only (checks, bound on iterations)",
          "seconds": tb_setup.median * scale, "repeats": tb_setup.repeats, "note": note},
-        {"implementation": "robo.mdp.value_iteration, one world at a time", "seconds": loop.median * scale,
+        {"implementation": "robo.formalism.mdp.value_iteration, one world at a time", "seconds": loop.median * scale,
          "repeats": loop.repeats, "sweeps_median": float(np.median([res.iterations for res in loop.result])),
          "sweeps_max": int(max(res.iterations for res in loop.result)), "max_error_vs_exact": loop_err,
          "stopping_rule": "sup |v_k - v_k-1| < 1e-6", "note": note},
@@ -299,7 +300,7 @@ def evaluation_table(cfg: Config, shared: dict) -> pd.DataFrame:
             pairs = np.stack([rng.integers(0, K, cfg.loop_pairs), rng.integers(0, W, cfg.loop_pairs)], 1)
         models = _dense_models(R)
         with threadpool_limits(1):
-            loop = measure(lambda: pair_loop(policies, models, pairs), cfg.pick(3, 1))
+            loop = measure(lambda p=policies, m=models, q=pairs: pair_loop(p, m, q), cfg.pick(3, 1))
         rows.append({"pairs_set": name, "method": "plain loop of numpy.linalg.solve, one pair at a time",
                      "pairs": K * W, "seconds": loop.median * K * W / len(pairs), "repeats": loop.repeats,
                      "note": "" if len(pairs) == K * W else f"extrapolated from {len(pairs)} random pairs"})
@@ -307,11 +308,11 @@ def evaluation_table(cfg: Config, shared: dict) -> pd.DataFrame:
             if stages is not None:
                 t, note = stages["cross-evaluation"], f"same measurement as benchmark {bench}"
             else:
-                t = measure(lambda: batch.cross_utilities(policies, R, method=method),
+                t = measure(lambda p=policies, r=R, m=method: batch.cross_utilities(p, r, method=m),
                             cfg.pick(1 if method == "iterative" else 3, 1))
                 note = "error bound 1e-6 (McQueen)" if method == "iterative" else ""
             err = float(np.abs(t.result[pairs[:, 0], pairs[:, 1]] - loop.result).max())
-            rows.append({"pairs_set": name, "method": f"robo.batch.cross_utilities(method={method!r})",
+            rows.append({"pairs_set": name, "method": f"robo.engine.batch.cross_utilities(method={method!r})",
                          "pairs": K * W, "seconds": t.median, "repeats": t.repeats,
                          "max_difference_vs_loop": err, "note": note})
     table = pd.DataFrame(rows)
@@ -343,9 +344,9 @@ def scaling_table(cfg: Config, shared: dict) -> pd.DataFrame:
 MEMORY_CASES = {
     "observe() of the 10,424 three-block rotation classes": """
 import numpy as np
-from robo import symmetry
-from robo.families import parse_family
-from robo.realization import observe
+from robo.blockworld import symmetry
+from robo.blockworld.families import parse_family
+from robo.blockworld.realization import observe
 worlds = parse_family("three-block").worlds
 _, rep = np.unique(symmetry.classes(worlds, range(4)), return_index=True)
 R = observe([worlds[i] for i in rep])
@@ -353,9 +354,10 @@ print(len(R), int(R.n_states.sum()))
 """,
     "random_optimal_policies() and extend() of the 5,278 three-block symmetry classes": """
 import numpy as np
-from robo import batch, symmetry
-from robo.families import parse_family
-from robo.realization import observe
+from robo.engine import batch
+from robo.blockworld import symmetry
+from robo.blockworld.families import parse_family
+from robo.blockworld.realization import observe
 worlds = parse_family("three-block").worlds
 _, trained = np.unique(symmetry.classes(worlds), return_index=True)
 R = observe([worlds[i] for i in trained])
@@ -364,9 +366,10 @@ print(policies.shape)
 """,
     "cross_utilities() of the 5,278 three-block policies on a slice of {n} rotation classes": """
 import numpy as np
-from robo import batch, symmetry
-from robo.families import parse_family
-from robo.realization import observe
+from robo.engine import batch
+from robo.blockworld import symmetry
+from robo.blockworld.families import parse_family
+from robo.blockworld.realization import observe
 worlds = parse_family("three-block").worlds
 _, trained = np.unique(symmetry.classes(worlds), return_index=True)
 R = observe([worlds[i] for i in trained])

@@ -1,23 +1,52 @@
 """robo: the reproducible companion to *Generalization over Environments in Reinforcement Learning*.
 
-The library follows the paper: :mod:`robo.mdp` (Sects. 2, 4), :mod:`robo.blockworld`
-and :mod:`robo.rewards` (Sect. 3), :mod:`robo.realization` and :mod:`robo.policies`
-(Sects. 5, 6), :mod:`robo.generalization` (Sects. 7, 8), :mod:`robo.families` and
-:mod:`robo.symmetry` (Sect. 9); :mod:`robo.batch` is the fast path and
-:mod:`robo.distributed` runs it in resumable chunks on Dask.
+The library follows the paper, in layers that import only downwards (``DESIGN.md``):
+:mod:`robo.formalism` (Sects. 2, 4-8: MDPs, policies, utility, generalization),
+:mod:`robo.blockworld` (Sect. 3: the simulator Robo, rewards, realizations, families),
+:mod:`robo.engine` (the same batched, distributed and cached), :mod:`robo.paper`
+(the printed numbers, the experiments, the readings, the lost figures),
+:mod:`robo.beyond` (research past the paper) and :mod:`robo.book` (the book glue).
+The names below are the paper's nouns and verbs.
 """
 __version__ = "0.1.0"
 
-from .blockworld import ACTIONS, SENSORS, SimulatorOptions, World, state_action_space  # noqa: E402
-from .families import Family, parse_family  # noqa: E402
-from .generalization import (cross_utilities, family_utility, generalization_utilities,  # noqa: E402
-                             generalizes_better, ranking)
-from .mdp import (GAMMA, MDP, Environment, StateActionSpace, ValueIterationResult, action_values,  # noqa: E402
-                  evaluate, utility, value_iteration)
-from .policies import (extend, optimal_actions, optimal_policy, random_optimal_policy,  # noqa: E402
-                       random_policy, restrict)
-from .realization import Realization, Realizations, observe, realize  # noqa: E402
-from .rewards import RewardFunction  # noqa: E402
+from robo.blockworld.families import Family, parse_family
+from robo.blockworld.readings import Readings
+from robo.blockworld.realization import Realization, Realizations, observe, realize
+from robo.blockworld.rewards import RewardFunction
+from robo.blockworld.simulator import ACTIONS, SENSORS, SimulatorOptions, World, state_action_space
+from robo.formalism.generalization import (
+    cross_utilities,
+    family_utility,
+    generalization_utilities,
+    generalizes_better,
+    ranking,
+)
+from robo.formalism.mdp import (
+    GAMMA,
+    MDP,
+    Environment,
+    StateActionSpace,
+    ValueIterationResult,
+    action_values,
+    evaluate,
+    utility,
+    value_iteration,
+)
+from robo.formalism.policies import (
+    extend,
+    optimal_actions,
+    optimal_policy,
+    random_optimal_policy,
+    random_policy,
+    restrict,
+)
+
+__all__ = ["ACTIONS", "GAMMA", "MDP", "SENSORS", "Environment", "Family", "Readings", "parse_family", "Realization", "Realizations",
+           "RewardFunction", "SimulatorOptions", "StateActionSpace", "ValueIterationResult", "World", "action_values",
+           "cross_utilities", "evaluate", "extend", "family_utility", "generalization_utilities", "generalizes_better",
+           "observe", "optimal_actions", "optimal_policy", "random_optimal_policy", "random_policy", "ranking",
+           "realize", "restrict", "state_action_space", "utility", "value_iteration"]
 
 try:  # register robo/Blockworld-v0 when the optional extra "gym" is installed
     import gymnasium as _gymnasium  # noqa: F401
@@ -25,5 +54,5 @@ except ModuleNotFoundError as _missing:
     if _missing.name != "gymnasium":
         raise
 else:
-    from .gym_env import register as _register_gym
+    from robo.blockworld.gym_env import register as _register_gym
     _register_gym()

@@ -10,12 +10,11 @@ import os
 import re
 import sys
 
-from . import __version__
-from .blockworld import BUMP, ESTIMATE, LATERAL, STATES, SimulatorOptions, World
-from .families import FAMILY_HELP, parse_family
-from .mdp import GAMMA, check_gamma
-from .policies import TIES
-from .rewards import INEQUALITIES, PRECEDENCE, RewardFunction
+from robo import __version__
+from robo.blockworld.families import FAMILY_HELP, parse_family
+from robo.blockworld.readings import FIELDS, Readings, default
+from robo.blockworld.simulator import SIZE, World, format_cells
+from robo.formalism.mdp import check_gamma
 
 
 class UsageError(Exception):
@@ -41,25 +40,39 @@ def _integer(text: str) -> int:
     return int(text)
 
 
-def _sensor_range(text: str) -> int:
-    try:
-        return SimulatorOptions(sensor_range=_integer(text)).sensor_range
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"sensor range must be an integer from 1 to 8, got {text!r}") from None
+def _bounded(name: str, lo: int, hi: int):
+    def parse(text: str) -> int:
+        try:
+            value = _integer(text)
+        except ValueError:
+            value = None
+        if value is None or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer from {lo} to {hi}, got {text!r}")
+        return value
+    return parse
+
+
+# How the flag of each number-valued reading parses its text (the readings with choices take them as given).
+_NUMBERS = {"gamma": _gamma, "sensor_range": _bounded("sensor range", 1, SIZE), "far": _bounded("far", 0, SIZE)}
+# No number the CLI prints depends on the tie rule of a deterministic optimal policy, so it has no flag.
+FLAGS = tuple(f for f in FIELDS if f.name != "tie_rule")
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--gamma", type=_gamma, default=GAMMA, help="discount rate in [0, 1) (default 0.95)")
+    """The flags of every reading (:mod:`robo.blockworld.readings`), with its default, and ``--json``."""
+    parser.add_argument("--gamma", type=_gamma, default=default("gamma"),
+                        help=f"discount rate in [0, 1) (default {default('gamma')})")
     parser.add_argument("--json", action="store_true", help="print JSON")
     sim = parser.add_argument_group("readings of the paper (defaults reproduce it)")
-    sim.add_argument("--lateral", choices=LATERAL, default="turn")
-    sim.add_argument("--bump", choices=BUMP, default="turn")
-    sim.add_argument("--states", choices=STATES, default="reachable")
-    sim.add_argument("--estimate", choices=ESTIMATE, default="reachable")
-    sim.add_argument("--sensor-range", type=_sensor_range, default=5)
-    sim.add_argument("--inequalities", choices=INEQUALITIES, default="strict")
-    sim.add_argument("--precedence", choices=PRECEDENCE, default="reward")
-    sim.add_argument("--ties", choices=TIES, default="exact")
+    for f in FLAGS:
+        if f.name == "gamma":
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        if f.choices is not None:
+            sim.add_argument(flag, choices=f.choices, default=default(f.name), help=f.help)
+        else:
+            sim.add_argument(flag, type=_NUMBERS[f.name], default=default(f.name), help=f"{f.help} (default "
+                             f"{default(f.name)})")
 
 
 def _family(text: str):
@@ -80,7 +93,7 @@ def _positive(text: str) -> int:
 
 
 def _scheduler(text: str) -> str:
-    from .distributed import check_scheduler
+    from robo.engine.distributed import check_scheduler
     try:
         return check_scheduler(text)
     except ValueError as e:
@@ -173,9 +186,8 @@ def _seconds(name: str):
 
 
 def _settings(args) -> dict:
-    return dict(options=SimulatorOptions(args.lateral, args.bump, args.states, args.estimate, args.sensor_range),
-                reward=RewardFunction(inequalities=args.inequalities, precedence=args.precedence),
-                ties=args.ties, gamma=args.gamma)
+    """The experiments' keyword arguments from the readings' flags (one conversion: :meth:`Readings.from_flat`)."""
+    return Readings.from_flat(**{f.name: getattr(args, f.name) for f in FLAGS}).kwargs()
 
 
 def _blocks(world: World) -> list[list[int]]:
@@ -183,7 +195,7 @@ def _blocks(world: World) -> list[list[int]]:
 
 
 def cmd_world(args) -> dict:
-    from .experiments import world_summary
+    from robo.paper.experiments import world_summary
     world = World.parse(args.cells)
     summary = world_summary(world, **_settings(args))
     out = {"blocks": _blocks(world), "gamma": args.gamma, "n_states": summary["n_states"],
@@ -194,7 +206,7 @@ def cmd_world(args) -> dict:
 
 
 def cmd_generalize(args) -> dict:
-    from .experiments import generalize
+    from robo.paper.experiments import generalize
     world = World.parse(args.cells)
     u = generalize(world, args.family, **_settings(args))
     out = {"blocks": _blocks(world), "family": args.family.name, "n_worlds": len(args.family), "utility": u}
@@ -206,13 +218,13 @@ def _engine(args):
     chosen = (args.scheduler, args.workers, args.chunk_worlds, args.run_dir)
     if len(args.family) <= DASK_WORLDS and all(x is None for x in chosen):
         return None
-    from .distributed import CHUNK_WORLDS, Engine
+    from robo.engine.distributed import CHUNK_WORLDS, Engine
     return Engine(args.scheduler, args.workers, args.chunk_worlds or CHUNK_WORLDS, args.run_dir,
                   progress=not args.no_progress)
 
 
 def cmd_rank(args) -> dict:
-    from .experiments import rank
+    from robo.paper.experiments import rank
     engine = _engine(args)
     table = rank(args.family, **_settings(args), engine=engine, use_symmetry=args.use_symmetry)
     if engine is not None and engine.progress:
@@ -224,13 +236,13 @@ def cmd_rank(args) -> dict:
               for row in table.itertuples()]
     out = {"family": args.family.name, "n_worlds": len(worlds), "worlds": worlds}
     lines = [f"{'rank':>5} {'utility':>8} {'|S_E|':>5}  blocks"]
-    lines += [f"{i + 1:>5} {w['utility']:8.3f} {w['n_states']:>5}  " + " ".join(f"{r},{c}" for r, c in w["blocks"])
+    lines += [f"{i + 1:>5} {w['utility']:8.3f} {w['n_states']:>5}  " + format_cells(w["blocks"])
               for i, w in enumerate(worlds)]
     return out, "\n".join(lines)
 
 
 def cmd_reproduce(args):
-    from .reproduce import ChapterFailed, plan, reproduce
+    from robo.book.reproduce import ChapterFailed, plan, reproduce
     overrides = dict(args.parameter)
     if len(overrides) != len(args.parameter):
         raise UsageError("each parameter may be set once")
@@ -239,12 +251,12 @@ def cmd_reproduce(args):
         status = reproduce(args.only, overrides, build_book=not args.no_build)
     except ChapterFailed as e:
         print(f"robo: {e}", file=sys.stderr)
-        raise SystemExit(1)
+        raise SystemExit(1) from None
     raise SystemExit(status)
 
 
 def cmd_recover(args) -> dict:
-    from .recover import check_output, save, search
+    from robo.paper.recover import check_output, save, search
     if args.max_blocks > args.anneal_blocks:
         raise UsageError(f"--max-blocks ({args.max_blocks}) must not exceed --anneal-blocks ({args.anneal_blocks})")
     if args.anneal_blocks > 63:
@@ -259,7 +271,7 @@ def cmd_recover(args) -> dict:
         save(record, args.output)
     lines = [f"tie rule: {record['tie_rule']}"]
     for name, w in record["worlds"].items():
-        cells = " ".join(f"{r},{c}" for r, c in w["blocks"]) or "(empty)"
+        cells = format_cells(w["blocks"]) or "(empty)"
         res = ", ".join(f"{k} {v:+.2f}" for k, v in w["residuals"].items())
         lines.append(f"{name}: {cells}  {'matches' if w['matches'] else 'differs'} ({res}); "
                      f"{w['matching_classes']} matching classes found")

@@ -1,13 +1,16 @@
-"""Where things live: every path of the project, defined once.
+"""Where things live: every path of the project, defined once, and the one way files are written.
 
 The project root is the nearest folder, from the working directory up, that
 holds ``_toc.yml``; ``ROBO_ROOT`` overrides it. Outside a checkout the working
-directory stands in for it.
+directory stands in for it. Every expensive result is cached under one root,
+:func:`cache`: ``$ROBO_CACHE`` if set, else ``.cache/robo`` in the project root.
 """
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import IO
 
 
 def root() -> Path:
@@ -18,6 +21,16 @@ def root() -> Path:
         if (folder / "_toc.yml").exists():
             return folder
     return here
+
+
+def package() -> Path:
+    """The ``robo`` package itself (its modules and ``data/``)."""
+    return Path(__file__).resolve().parent
+
+
+def data(name: str) -> Path:
+    """A file of the package data, ``robo/data/<name>``."""
+    return package() / "data" / name
 
 
 def notebooks() -> Path:
@@ -42,8 +55,56 @@ def tables(stem: str) -> Path:
 
 
 def cache() -> Path:
+    """The one cache root: ``$ROBO_CACHE`` if set, else ``<root>/.cache/robo``."""
     return Path(os.environ["ROBO_CACHE"]).resolve() if os.environ.get("ROBO_CACHE") else root() / ".cache" / "robo"
 
 
+def runs() -> Path:
+    """Where resumable runs on Dask are kept, each in a directory named for its settings."""
+    return cache() / "runs"
+
+
+def build() -> Path:
+    return root() / "_build"
+
+
 def html() -> Path:
-    return root() / "_build" / "html"
+    return build() / "html"
+
+
+def reports() -> Path:
+    """A failed chapter's executed notebook and traceback: ``<stem>.ipynb`` and ``<stem>.log``."""
+    return build() / "reports"
+
+
+def scratch() -> Path:
+    """Work in progress of ``robo reproduce`` (executing chapters), on the same file system as the book."""
+    return build() / ".executing"
+
+
+def benchmark_results() -> Path:
+    """The committed results of ``make benchmark``."""
+    return root() / "benchmarks" / "results"
+
+
+def write_atomic(path: Path | str, content: bytes | str | Callable[[IO[bytes]], None]) -> Path:
+    """Write ``content`` (bytes, text, or a function writing to a binary file) to ``path``, atomically.
+
+    It goes to a temporary file beside ``path``, flushed to disk, then renamed over it: a reader, or a
+    process killed mid-write, never sees half a file. The folder is created if missing.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            if callable(content):
+                content(f)
+            else:
+                f.write(content.encode() if isinstance(content, str) else content)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path

@@ -1,22 +1,20 @@
-import hypothesis.strategies as st
-from hypothesis import settings
-
-from robo.blockworld import SIZE, World
-
-settings.register_profile("robo", max_examples=40, deadline=None)
-settings.load_profile("robo")
-
-cells = st.tuples(st.integers(0, SIZE - 1), st.integers(0, SIZE - 1))
-worlds = st.sets(cells, max_size=12).map(lambda s: World(tuple(s)))
-
-
 import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import hypothesis.strategies as st
 import pytest
+from hypothesis import settings
+
+from robo.blockworld.simulator import SIZE, World
+
+settings.register_profile("robo", max_examples=40, deadline=None)
+settings.load_profile("robo")
+
+cells = st.tuples(st.integers(0, SIZE - 1), st.integers(0, SIZE - 1))
+worlds = st.sets(cells, max_size=12).map(lambda s: World(tuple(s)))
 
 REPO = Path(__file__).resolve().parents[1]
 # Small parameters, so that every chapter executes in seconds (`make test`); `make book` uses the defaults.
@@ -36,6 +34,7 @@ def book_sources(root: Path) -> Path:
     for name in ("_config.yml", "_toc.yml"):
         shutil.copy(REPO / name, root / name)
     shutil.copytree(REPO / "notebooks", root / "notebooks")
+    shutil.copytree(REPO / "benchmarks" / "results", root / "benchmarks" / "results")  # the Performance chapter's
     (root / "book").mkdir(exist_ok=True)
     for page in (REPO / "book").iterdir():  # the book's own sources, not what a build wrote there
         if page.is_file() and page.suffix not in (".ipynb", ".csv"):

@@ -2,15 +2,19 @@
 import numpy as np
 import pytest
 
-from robo import batch
-from robo.blockworld import World
-from robo.families import parse_family
-from robo.generalization import (cross_utilities, extended_random_optimal_policies, family_utility,
-                                 generalization_utilities)
-from robo.mdp import value_iteration
-from robo.policies import optimal_actions
-from robo.realization import observe
-from robo.symmetry import classes
+from robo.blockworld.families import parse_family
+from robo.blockworld.realization import observe
+from robo.blockworld.simulator import World
+from robo.blockworld.symmetry import classes
+from robo.engine import batch
+from robo.formalism.generalization import (
+    cross_utilities,
+    extended_random_optimal_policies,
+    family_utility,
+    generalization_utilities,
+)
+from robo.formalism.mdp import value_iteration
+from robo.formalism.policies import optimal_actions
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +114,7 @@ def test_generalization_sharing_nothing_gives_the_same_numbers():
 def test_generalization_without_symmetry_on_a_random_family():
     family = parse_family("random:3:12:5")
     # add a rotated copy so the rotation sharing is exercised
-    from robo.symmetry import transform
+    from robo.blockworld.symmetry import transform
     worlds = list(family.worlds) + [transform(family.worlds[0], 1)]
     fast, _ = batch.generalization_utilities(worlds)
     slow = generalization_utilities(observe(worlds))
@@ -144,7 +148,7 @@ def test_cross_evaluation_with_many_distinct_rows_matches_direct_solves(sample):
 
 
 def test_observing_in_chunks_changes_nothing(monkeypatch):
-    from robo import realization
+    from robo.blockworld import realization
     worlds = parse_family("random:4:11:3").worlds
     whole = observe(worlds)
     monkeypatch.setattr(realization, "OBSERVE_CHUNK", 4)

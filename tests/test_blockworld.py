@@ -1,12 +1,26 @@
 """The simulator of Sect. 3: sensors, moves, bumps and observed realizations."""
 import numpy as np
 import pytest
+from conftest import worlds
 from hypothesis import given
 
-from conftest import worlds
-from robo.blockworld import (N_HEADINGS, SIZE, SimulatorOptions, World, decode, draw, encode, free_poses,
-                             long_run_visits, occupancies, reachable_poses, sensor_readings, state_action_space, step)
-from robo.realization import observe, realize
+from robo.blockworld.realization import observe, realize
+from robo.blockworld.simulator import (
+    N_HEADINGS,
+    SIZE,
+    SimulatorOptions,
+    World,
+    decode,
+    draw,
+    encode,
+    free_poses,
+    long_run_visits,
+    occupancies,
+    reachable_poses,
+    sensor_readings,
+    state_action_space,
+    step,
+)
 
 N, E, S, W = range(4)
 FORWARD, LEFT, RIGHT = range(3)

@@ -1,14 +1,20 @@
 """The chapters: parameters cells, papermill execution, results files, overrides, errors and the build."""
 import ast
 import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
 
 import nbformat
 import pytest
-
 from conftest import REPO, reproduce_in
-from robo.chapters import CHAPTERS
-from robo import experiments
-from robo.families import parse_family
+
+from robo.blockworld.families import parse_family
+from robo.book.chapters import CHAPTERS
+from robo.paper import experiments
 
 
 def parameters_cell(stem):
@@ -57,7 +63,9 @@ def test_pages_carry_their_provenance(small_book):
 
 def test_scorecard_lists_every_published_number(small_book):
     import pandas as pd
-    from robo.scorecard import PUBLISHED, STATUSES
+
+    from robo.book.scorecard import STATUSES
+    from robo.paper.published import PUBLISHED
     table = pd.read_csv(small_book / "book" / "scorecard.csv")
     assert len(table) == len(PUBLISHED)
     assert list(table.columns) == ["section", "quantity", "published", "reproduced", "abs_diff", "status", "note"]
@@ -109,8 +117,8 @@ def test_a_bad_parameter_inside_papermill_fails_with_a_one_line_message(tmp_path
 
 
 def test_the_tie_rule_defaults_to_the_stored_evidence():
-    from robo.chapters import chapter
-    from robo.recovered import load
+    from robo.book.chapters import chapter
+    from robo.paper.recovered import load
     for stem in ("extension", "optimal-actions"):
         assert chapter(stem).parameter("tie_rule").default == load().tie_rule
 
@@ -124,3 +132,67 @@ def test_scorecard_page_links_the_unrounded_csv_and_counts_its_stand_ins(small_b
     held = table[(table.status == "not-reproducible") & table.note.str.contains("in place of")]
     assert results["n_stand_in"] == len(held) and results["n_not_reproducible"] == (table.status == "not-reproducible").sum()
     assert results["stand_in"].startswith(f"{len(held)} rows rest on")
+
+
+def copy_of(book, tmp_path):
+    """A copy of a built small book's project, its build aside, to run `robo reproduce` in again."""
+    root = tmp_path / "copy"
+    shutil.copytree(book, root, ignore=shutil.ignore_patterns("_build"), symlinks=True)
+    return root
+
+
+def test_a_failing_chapter_leaves_its_report_and_the_others_still_run(small_book, tmp_path):
+    root = copy_of(small_book, tmp_path)
+    nb = nbformat.read(root / "notebooks" / "rerun.ipynb", as_version=4)
+    nb.cells.insert(3, nbformat.v4.new_code_cell('raise RuntimeError("made to fail")'))
+    nbformat.write(nb, root / "notebooks" / "rerun.ipynb")
+    before = {stem: (root / "book" / f"{stem}.ipynb").stat().st_mtime_ns for stem in ("formalism", "scorecard")}
+    done = reproduce_in(root, "--only", "rerun", "--only", "formalism", "--no-build")
+    assert done.returncode == 1, done.stderr[-2000:]
+    assert "1 of 4 chapters failed: rerun" in done.stderr
+    report = nbformat.read(root / "_build" / "reports" / "rerun.ipynb", as_version=4)
+    failing = [c for c in report.cells if c.cell_type == "code" and "made to fail" in c.source]
+    assert failing and failing[0].outputs[0].output_type == "error"
+    log = (root / "_build" / "reports" / "rerun.log").read_text()
+    assert "RuntimeError: made to fail" in log and "raise RuntimeError" in log
+    for stem, mtime in before.items():  # the chapters given with it, and the pages that read every result, ran
+        assert (root / "book" / f"{stem}.ipynb").stat().st_mtime_ns > mtime
+    assert not (root / "_build" / "reports" / "formalism.log").exists()
+
+
+def written_since(folder, start: float) -> bool:
+    for path in folder.glob("*.png"):
+        try:
+            if path.stat().st_mtime > start:
+                return True
+        except FileNotFoundError:  # renamed into place meanwhile
+            pass
+    return False
+
+
+def test_a_killed_reproduce_leaves_nothing_half_written_and_runs_again(small_book, tmp_path):
+    root = copy_of(small_book, tmp_path)
+    env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(tmp_path / "fresh-cache")}
+    args = [sys.executable, "-m", "robo.cli", "reproduce", "--only", "one-block", "--no-build"]
+    figures = root / "book" / "figures" / "one-block"
+    start = time.time()
+    proc = subprocess.Popen(args, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None and not written_since(figures, start):
+        time.sleep(0.05)  # until the chapter has written its first figure: killed in the middle of its work
+    assert proc.poll() is None, "the chapter finished before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    book = root / "book"
+    assert not [p for p in book.rglob("*") if p.name.endswith(".tmp")], "no temporary file is left in book/"
+    for path in book.rglob("*.json"):
+        json.loads(path.read_text())
+    for path in book.glob("*.ipynb"):
+        nbformat.read(path, as_version=4)
+    for path in book.rglob("*.png"):
+        data = path.read_bytes()
+        assert data.startswith(b"\x89PNG") and data.rstrip(b"\x00").endswith(b"IEND\xaeB`\x82"), path
+    done = subprocess.run(args, cwd=root, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads((book / "results" / "one-block.json").read_text())["n_worlds"] == 64

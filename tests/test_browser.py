@@ -65,10 +65,11 @@ def test_every_page_loads_with_its_figures_and_no_console_errors(html, server, t
         for page_name in listed:
             page = browser.new_page(viewport={"width": 1280, "height": 1600})
             problems = []
-            page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}") if m.type == "error" else None)
-            page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-            page.on("requestfailed", lambda r: problems.append(f"failed: {r.url}"))
-            page.on("request", lambda r: problems.append(f"off-line request: {r.url}")
+            note = problems.append
+            page.on("console", lambda m, note=note: note(f"console {m.type}: {m.text}") if m.type == "error" else None)
+            page.on("pageerror", lambda e, note=note: note(f"page error: {e}"))
+            page.on("requestfailed", lambda r, note=note: note(f"failed: {r.url}"))
+            page.on("request", lambda r, note=note: note(f"off-line request: {r.url}")
                     if not r.url.startswith((server, "data:", "blob:")) else None)
             response = page.goto(f"{server}/{page_name}", wait_until="load")
             assert response is not None and response.ok, page_name

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from robo import cli, experiments, recover
+from robo import cli
+from robo.paper import experiments, recover
 
 ROBO = [sys.executable, "-m", "robo.cli"]
 REPO = Path(__file__).resolve().parents[1]

@@ -11,11 +11,12 @@ import pandas as pd
 import pytest
 from dask.distributed import Client, LocalCluster
 
-from robo import batch, distributed, experiments
-from robo.distributed import Engine
-from robo.families import parse_family
-from robo.generalization import family_utility
-from robo.realization import observe
+from robo.blockworld.families import parse_family
+from robo.blockworld.realization import observe
+from robo.engine import batch, distributed
+from robo.engine.distributed import Engine
+from robo.formalism.generalization import family_utility
+from robo.paper import experiments
 
 SAMPLE = parse_family("random:3:40:1")
 ONE_BLOCK = parse_family("one-block")
@@ -54,8 +55,8 @@ def test_any_chunking_in_process_gives_the_same_bits(reference, tmp_path, chunk_
 
 def test_family_closed_under_symmetry_agrees_on_every_scheduler(client, tmp_path):
     u, n_states = batch.generalization_utilities(ONE_BLOCK.worlds, closed_under_symmetry=True)
-    for i, engine in enumerate([quiet("synchronous", chunk_worlds=1, run_dir=tmp_path / "a"),
-                                quiet(client, chunk_worlds=5, run_dir=tmp_path / "b")]):
+    for engine in (quiet("synchronous", chunk_worlds=1, run_dir=tmp_path / "a"),
+                   quiet(client, chunk_worlds=5, run_dir=tmp_path / "b")):
         res = distributed.generalization_utilities(ONE_BLOCK.worlds, closed_under_symmetry=True, engine=engine)
         assert np.array_equal(res.utility, u) and np.array_equal(res.n_states, n_states)
     # Sect. 9.2's printed extremes, through the chunked path
@@ -127,12 +128,18 @@ def test_other_settings_never_reuse_chunks(tmp_path, monkeypatch):
     assert np.array_equal(runs[0].utility, runs[2].utility)
 
 
-def test_code_digest_ignores_comments_and_docstrings_but_not_code():
-    source = 'def f(x):\n    """Twice x."""\n    return 2 * x  # doubled\n'
-    same = '# a module\ndef f(x):\n    """Double it."""\n\n    return 2 * x\n'
-    assert distributed.code_digest(source) == distributed.code_digest(same)
-    assert distributed.code_digest(source) != distributed.code_digest(source.replace("2 * x", "3 * x"))
-    assert distributed.code_digest(source) != distributed.code_digest('def f(x):\n    return 2 * x\n"""a string"""\n')
+def test_a_truncated_or_corrupt_chunk_is_reported_in_one_line_and_computed_again(reference, tmp_path, caplog):
+    engine = quiet("synchronous", chunk_worlds=5, run_dir=tmp_path)
+    first = distributed.generalization_utilities(SAMPLE.worlds, engine=engine)
+    chunks = sorted((tmp_path / "chunks").iterdir())
+    chunks[1].write_bytes(chunks[1].read_bytes()[:100])  # truncated
+    chunks[2].write_bytes(b"not a zip file at all")  # corrupt
+    with caplog.at_level("WARNING", logger="robo"):
+        again = distributed.generalization_utilities(SAMPLE.worlds, engine=engine)
+    warned = [r.getMessage() for r in caplog.records]
+    assert len(warned) == 2 and all("unreadable" in m and "computing it again" in m and "\n" not in m for m in warned)
+    assert (again.cost.reused, again.cost.computed) == (first.cost.chunks - 2, 2)
+    assert np.array_equal(again.utility, reference[0]) and np.array_equal(again.utility, first.utility)
 
 
 def test_a_run_directory_holding_other_settings_is_refused(tmp_path):

@@ -1,12 +1,12 @@
 """The experiments: worlds' policies evaluated over a family, and the counts of realizations and fingerprints."""
 import numpy as np
 
-from robo import experiments
-from robo.blockworld import SimulatorOptions, World
-from robo.distributed import Engine
-from robo.experiments import best_by_blocks, generalize, random_policy_utilities, rank, transfer
-from robo.families import parse_family
-from robo.symmetry import transform
+from robo.blockworld.families import parse_family
+from robo.blockworld.simulator import SimulatorOptions, World
+from robo.blockworld.symmetry import transform
+from robo.engine.distributed import Engine
+from robo.paper import experiments
+from robo.paper.experiments import best_by_blocks, generalize, random_policy_utilities, rank, transfer
 
 TARGET = parse_family("random:2:6:3")
 

@@ -1,18 +1,28 @@
 """Extension rules: the paper's uniform one and similar actions for similar unknown states."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
 from conftest import worlds
-from robo import batch
-from robo.blockworld import World, decode, state_action_space
-from robo.extension import (SIMILAR, UNIFORM, Extension, extend, extend_by_similarity, extend_family,
-                            reading_distances, similarity_weights)
-from robo.families import parse_family
-from robo.generalization import cross_utilities
-from robo.policies import extend as uniform_extend, random_optimal_policy
-from robo.realization import observe, realize
-from robo.symmetry import MIRROR_ACTIONS, mirror_states, transform
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from robo.blockworld.extension import (
+    SIMILAR,
+    UNIFORM,
+    Extension,
+    extend,
+    extend_by_similarity,
+    extend_family,
+    reading_distances,
+    similarity_weights,
+)
+from robo.blockworld.families import parse_family
+from robo.blockworld.realization import observe, realize
+from robo.blockworld.simulator import World, decode, state_action_space
+from robo.blockworld.symmetry import MIRROR_ACTIONS, mirror_states, transform
+from robo.engine import batch
+from robo.formalism.generalization import cross_utilities
+from robo.formalism.policies import extend as uniform_extend
+from robo.formalism.policies import random_optimal_policy
 
 SPACE = state_action_space()
 
@@ -110,7 +120,7 @@ def test_similarity_generalization_batched_matches_plain_and_symmetry():
 
 
 def test_rules_can_be_named():
-    from robo.extension import as_extension
+    from robo.blockworld.extension import as_extension
     R = observe(parse_family("random:1:3:2").worlds)
     pol = batch.random_optimal_policies(batch.union(R))
     assert np.array_equal(extend_family(pol, R, "similar"), extend_family(pol, R, SIMILAR))

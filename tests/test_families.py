@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from robo import batch
-from robo.blockworld import World
-from robo.experiments import rank
-from robo.families import Family, parse_family, random_worlds
-from robo.symmetry import transform
+from robo.blockworld.families import Family, parse_family, random_worlds
+from robo.blockworld.simulator import World
+from robo.blockworld.symmetry import transform
+from robo.engine import batch
+from robo.paper.experiments import rank
 
 
 @pytest.mark.parametrize("spec", ["random:1_0:2:0", "random: 2:2:0", "random:2:2:0 ", "random:+2:2:0", "random:2:2:-1",

@@ -9,10 +9,10 @@ from gymnasium.utils.env_checker import check_env
 from scipy import stats
 
 import robo
-from robo.blockworld import SimulatorOptions, World, decode
-from robo.gym_env import ENV_ID, BlockworldEnv
-from robo.realization import observe, realize
-from robo.sampling import EPISODE_STEPS, sampler
+from robo.blockworld.gym_env import ENV_ID, BlockworldEnv
+from robo.blockworld.realization import observe, realize
+from robo.blockworld.sampling import EPISODE_STEPS, sampler
+from robo.blockworld.simulator import SimulatorOptions, World, decode
 
 B2 = World(((2, 5), (5, 2)))  # a world with many readings shared by several poses
 

@@ -3,15 +3,35 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from robo import experiments, summaries
-from robo.families import parse_family
-from robo.interpretations import (BY_KEY, DEFAULTS, LITERAL, PEAK, READINGS, TARGETS, TWO_BLOCK, agreement, combinations,
-                                  matches, measure, misses, missed_elsewhere, neighbourhood, one_change, per_target, printed, published,
-                                  readings_in, reproduced, row_of, score, scored_row, settings, summary, verdict)
-from robo.scorecard import PUBLISHED
+from robo.blockworld.families import parse_family
+from robo.paper import analysis, experiments
+from robo.paper.interpretations import (
+    BY_KEY,
+    DEFAULTS,
+    LITERAL,
+    PEAK,
+    TARGETS,
+    TWO_BLOCK,
+    combinations,
+    measure,
+    missed_elsewhere,
+    misses,
+    neighbourhood,
+    one_change,
+    per_target,
+    readings_in,
+    reproduced,
+    row_of,
+    score,
+    scored_row,
+    settings,
+    summary,
+    verdict,
+)
 
 # the numbers the defaults were chosen on: the empty world, Sect. 9.2 and the state counts of Sect. 9.3
-CHOSEN_ON = [t for t in TARGETS if t.section in ("Ex. 3", "9.2") or t.key in ("two_block_states_min", "two_block_states_max")]
+CHOSEN_ON = [k for k, t in TARGETS.items()
+             if t.section in ("Ex. 3", "9.2") or k in ("two_block_states_min", "two_block_states_max")]
 
 
 def test_every_combination_is_listed_once_defaults_first():
@@ -29,19 +49,21 @@ def test_scopes_name_nested_sets_of_combinations():
         readings_in("some")
 
 
-def test_targets_are_the_scorecards_published_numbers():
-    values = {(p.section, p.quantity): p.value for p in PUBLISHED}
-    for t in TARGETS:
-        assert t.published in values.values()
-    assert PEAK.published == published("how-many-blocks", "peak_blocks").value
-    with pytest.raises(ValueError, match="publishes no 'nothing'"):
-        published("two-block", "nothing")
+def test_the_grid_scores_the_paper_s_numbers_typed_here():
+    printed = {"empty_optimal": 19.264, "empty_random": -4.473, "one_block_min": 13.584, "one_block_max": 14.873,
+               "one_block_n_best": 8, "one_block_best_states": 100, "one_block_states_min": 65,
+               "one_block_states_max": 104, "two_block_states_min": 51, "two_block_states_max": 143,
+               "two_block_max": 11.195, "two_block_min": 3.404, "two_block_best_states": 126,
+               "two_block_worst_states": 60, "two_block_classes": 632, "two_block_realizations": 632}
+    assert {k: t.value for k, t in TARGETS.items()} == printed
+    assert BY_KEY[PEAK].value == 3 and BY_KEY[PEAK].decimals == 0
+    assert TARGETS["two_block_realizations"].quantity == "distinct two-block realizations up to a mirror"
 
 
 def test_default_reading_matches_the_numbers_it_was_chosen_on_and_ranks_as_the_chapter_does():
     values = measure(DEFAULTS)
-    assert all(matches(t, values[t.key]) for t in CHOSEN_ON)
-    ours = summaries.extremes(experiments.rank(parse_family("two-block"), **settings(DEFAULTS)))
+    assert all(TARGETS[k].matches(values[k]) for k in CHOSEN_ON)
+    ours = analysis.extremes(experiments.rank(parse_family("two-block"), **settings(DEFAULTS)))
     assert {target: values[target] for target in TWO_BLOCK.values()} == {t: ours[k] for k, t in TWO_BLOCK.items()}
     assert values["two_block_realizations"] <= values["two_block_distinct"]
 
@@ -51,14 +73,14 @@ def test_literal_reading_does_not():
     assert list(table.default) == [True, False] and table.matches.iloc[1] < table.matches.iloc[0]
     row = row_of(table, LITERAL)
     assert round(row.empty_optimal, 2) == 19.75 and round(row.empty_random, 2) == -4.96
-    assert row.matches == sum(matches(t, row[t.key]) for t in TARGETS)
+    assert row.matches == sum(t.matches(row[k]) for k, t in TARGETS.items())
 
 
 def test_the_peak_is_scored_for_the_best_combinations_only():
     setup = dict(max_blocks=2, worlds_per_count=2, runs=2, seed=1)
     table = score([LITERAL, DEFAULTS], peak=setup)
     runs = experiments.how_many_blocks(**setup, **settings(DEFAULTS))
-    assert table.peak_blocks.iloc[0] == summaries.mean_peak(runs) and np.isnan(table.peak_blocks.iloc[1])
+    assert table.peak_blocks.iloc[0] == analysis.mean_peak(runs) and np.isnan(table.peak_blocks.iloc[1])
     with pytest.raises(ValueError, match="peak needs exactly max_blocks, worlds_per_count, runs, seed"):
         score([DEFAULTS], peak={"runs": 2})
 
@@ -68,16 +90,16 @@ def fake_scores(values, n_rows=None):
     combos = combinations()[:n_rows or len(values)]
     table = pd.DataFrame(combos)
     table["two_block_max"] = values
-    for t in TARGETS:
-        if t.key != "two_block_max":
-            table[t.key] = t.published
-    table["matches"] = [sum(matches(t, r[t.key]) for t in TARGETS) for _, r in table.iterrows()]
+    for k, t in TARGETS.items():
+        if k != "two_block_max":
+            table[k] = t.value
+    table["matches"] = [sum(t.matches(r[k]) for k, t in TARGETS.items()) for _, r in table.iterrows()]
     table["default"] = [c == DEFAULTS for c in combos]
     return table
 
 
 def test_verdicts_count_the_combinations_and_say_none_only_for_the_whole_grid():
-    paper = BY_KEY["two_block_max"].published
+    paper = BY_KEY["two_block_max"].value
     whole = fake_scores([paper + 1] * len(combinations()))
     assert reproduced(whole, "two_block_max") == 0
     assert verdict(whole, "two_block_max").startswith("no documented reading reproduces it")
@@ -93,7 +115,7 @@ def test_verdicts_count_the_combinations_and_say_none_only_for_the_whole_grid():
 
 
 def test_summary_per_target_and_misses_read_the_scores():
-    paper = BY_KEY["two_block_max"].published
+    paper = BY_KEY["two_block_max"].value
     table = fake_scores([paper + 1, paper, paper])
     facts = summary(table)
     assert facts["top_matches"] == len(TARGETS) == facts["n_targets"] and facts["n_top"] == 2 == facts["n_perfect"]
@@ -116,10 +138,3 @@ def test_a_reading_not_scored_is_scored_on_demand():
     assert scored_row(table, DEFAULTS).two_block_max == 0.0
     with pytest.raises(ValueError, match="was not scored"):
         row_of(table, LITERAL)
-
-
-def test_agreement_sorts_results_by_the_printed_precision():
-    assert agreement("two-block", {"states_min": 51.2, "utility_max": 11.1956}) == \
-        "as printed: the fewest states; not as printed: the utility of the best world"
-    assert agreement("two-block", {"states_max": 143}) == "as printed: the most states"
-    assert printed("one-block", "utility_max", 14.8734) and not printed("one-block", "utility_max", 14.8736)

@@ -7,17 +7,29 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
-from robo.blockworld import World  # noqa: E402
-from robo.experiments import world_summary  # noqa: E402
-from robo.families import Family, parse_family  # noqa: E402
-from robo.generalization import family_utility  # noqa: E402
-from robo.learning import (STAND_INS, QLearningSettings, agreement, greedy_policy, learn, learning_curves,  # noqa: E402
-                           plot_checkerboard, plot_learning_curves, plot_rankings, q_learning, rank_learned,
-                           steps_to_reach, study, transfer)
-from robo.realization import realize  # noqa: E402
-from robo.symmetry import classes  # noqa: E402
+from robo.beyond.learning import (  # noqa: E402
+    QLearningSettings,
+    greedy_policy,
+    learn,
+    learning_curves,
+    q_learning,
+    rank_learned,
+    ranking_agreement,
+    steps_to_reach,
+    study,
+    transfer,
+)
+from robo.blockworld.families import Family, parse_family  # noqa: E402
+from robo.blockworld.realization import realize  # noqa: E402
+from robo.blockworld.simulator import World  # noqa: E402
+from robo.blockworld.symmetry import classes  # noqa: E402
+from robo.book.plots import learned_checkerboard, learned_rankings  # noqa: E402
+from robo.book.plots import learning_curves as plot_learning_curves  # noqa: E402
+from robo.formalism.generalization import family_utility  # noqa: E402
+from robo.paper.experiments import world_summary  # noqa: E402
+from robo.paper.recovered import stand_ins  # noqa: E402
 
-B2 = STAND_INS["B2"]
+B2 = stand_ins()["B2"]
 SHORT = QLearningSettings(steps=3000, checkpoints=4)
 
 
@@ -162,13 +174,13 @@ def test_agreement_on_identical_and_reversed_rankings():
     family = parse_family("one-block")
     vi = np.sin(np.arange(64))
     table = pd.DataFrame({"value_iteration": vi, "learned": vi, "symmetry_class": classes(family.worlds)})
-    same = agreement(table, k=8)
+    same = ranking_agreement(table, k=8)
     assert same["spearman"] == pytest.approx(1.0) and same["top_k_overlap"] == 8
     assert same["class_spearman"] == pytest.approx(1.0) and same["classes"] == 10
-    flipped = agreement(table.assign(learned=-vi), k=8)
+    flipped = ranking_agreement(table.assign(learned=-vi), k=8)
     assert flipped["spearman"] == pytest.approx(-1.0) and flipped["top_k_overlap"] == 0
     with pytest.raises(ValueError, match="k must be an integer in"):
-        agreement(table, k=0)
+        ranking_agreement(table, k=0)
 
 
 def test_rank_learned_by_class_gives_each_member_its_class_numbers():
@@ -184,11 +196,11 @@ def test_plots_return_axes(curves):
     assert plot_learning_curves(curves.table).get_xlabel() == "steps of experience"
     table = pd.DataFrame({"blocks": [((r, c),) for r in range(8) for c in range(8)],
                           "value_iteration": np.arange(64.0), "learned": np.arange(64.0), "learned_sd": 0.1})
-    assert plot_rankings(table).get_ylabel().startswith("V_E")
-    ax = plot_checkerboard(table)
+    assert learned_rankings(table).get_ylabel().startswith("V_E")
+    ax = learned_checkerboard(table)
     assert ax.images[0].get_array()[7, 7] == 63
     with pytest.raises(ValueError, match="one-block"):
-        plot_checkerboard(table.assign(blocks=[((0, 0), (1, 1))] * 64))
+        learned_checkerboard(table.assign(blocks=[((0, 0), (1, 1))] * 64))
 
 
 def test_study_equals_the_three_experiments_run_one_by_one():
@@ -202,8 +214,8 @@ def test_study_equals_the_three_experiments_run_one_by_one():
 
 
 def test_the_chapter_declares_the_run_sizes_of_chapter_and_full():
-    from robo.chapters import chapter
-    from robo.learning import CHAPTER, FULL, full_command, run_parameters
+    from robo.beyond.learning import CHAPTER, FULL, full_command, run_parameters
+    from robo.book.chapters import chapter
     defaults = chapter("learning").defaults
     assert {k: defaults[k] for k in run_parameters(CHAPTER)} == run_parameters(CHAPTER)
     words = full_command().split()
@@ -217,7 +229,7 @@ def test_the_chapter_declares_the_run_sizes_of_chapter_and_full():
 
 
 def test_cost_estimate_scales_this_runs_cost():
-    from robo.learning import Study, cost_estimate, study_pairs
+    from robo.beyond.learning import Study, cost_estimate, study_pairs
     done = Study(None, None, None, learners=len(study_pairs(seeds=[0, 1], rank_seeds=[0, 1])), env_steps=0,
                  seconds=10.0, settings=SHORT)
     same = {"settings": SHORT, "seeds": (0, 1), "rank_seeds": (0, 1)}
@@ -230,7 +242,7 @@ def test_cost_estimate_scales_this_runs_cost():
 
 
 def test_example2_verdict_says_above_below_or_agrees():
-    from robo.learning import example2_verdict
+    from robo.beyond.learning import example2_verdict
     table = pd.DataFrame({"world": ["B1", "B2", "B3"], "learned": [18.0, 15.0, 3.0], "learned_sd": [0.1, 0.1, 0.1],
                           "random_optimal": [18.0, 14.0, 3.05], "optimal": [18.0, 18.0, 19.0],
                           "own_learned": [17.9, 17.5, 18.9]})
@@ -241,7 +253,7 @@ def test_example2_verdict_says_above_below_or_agrees():
 
 
 def test_ranking_verdict_on_identical_and_reversed_rankings():
-    from robo.learning import ranking_verdict
+    from robo.beyond.learning import ranking_verdict
     family = parse_family("one-block")
     vi = classes(family.worlds).astype(float)
     table = pd.DataFrame({"blocks": [w.blocks for w in family.worlds], "value_iteration": vi, "learned": vi})
@@ -254,7 +266,8 @@ def test_ranking_verdict_on_identical_and_reversed_rankings():
 
 def test_confidence_band_is_the_student_t_interval():
     from scipy import stats
-    from robo.plots import confidence_band
+
+    from robo.book.plots import confidence_band
     x = pd.Series([1.0, 2.0, 4.0, 10.0, 11.0, 13.0])
     mean, lo, hi = confidence_band(x.groupby([0, 0, 0, 1, 1, 1]), 0.9)
     ref = stats.t.interval(0.9, 2, loc=x[:3].mean(), scale=stats.sem(x[:3]))

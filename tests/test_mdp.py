@@ -2,9 +2,18 @@
 import numpy as np
 import pytest
 
-from robo.mdp import (MDP, Environment, StateActionSpace, action_values, check_choice, evaluate, sweep_bound, utility,
-                      value_iteration)
-from robo.policies import optimal_values, random_policy
+from robo.formalism.mdp import (
+    MDP,
+    Environment,
+    StateActionSpace,
+    action_values,
+    check_choice,
+    evaluate,
+    sweep_bound,
+    utility,
+    value_iteration,
+)
+from robo.formalism.policies import optimal_values, random_policy
 
 
 def make(P, R):

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from robo.blockworld import World
-from robo.experiments import rank, world_summary
-from robo.families import parse_family
-from robo.generalization import generalization_utilities
-from robo.realization import observe
+from robo.blockworld.families import parse_family
+from robo.blockworld.realization import observe
+from robo.blockworld.simulator import World
+from robo.formalism.generalization import generalization_utilities
+from robo.paper.experiments import rank, world_summary
 
 
 def printed(x):

@@ -5,7 +5,8 @@ import matplotlib
 import pandas as pd
 import pytest
 
-from robo.performance import STAGES, load_results, plot_scaling
+from robo.book.performance import STAGES, load_results
+from robo.book.plots import scaling as plot_scaling
 
 matplotlib.use("Agg")
 
@@ -37,7 +38,7 @@ def test_load_results_reads_the_tables_and_the_machine(tmp_path):
 
 
 def committed():
-    from robo.performance import evaluation_numbers, two_block_numbers, value_iteration_numbers
+    from robo.book.performance import evaluation_numbers, two_block_numbers, value_iteration_numbers
     tables, machine = load_results()
     numbers = {**two_block_numbers(tables), **value_iteration_numbers(tables), **evaluation_numbers(tables)}
     return tables, machine, numbers
@@ -58,7 +59,8 @@ def test_the_page_numbers_are_read_from_the_committed_tables():
 
 
 def test_target_table_says_met_or_not_from_the_numbers():
-    from robo.performance import TARGETS, missed_bounds, target_table
+    from robo.book.performance import GOALS as TARGETS
+    from robo.book.performance import missed_bounds, target_table
     _, machine, n = committed()
     table = target_table(n, machine)
     assert len(table) == len(TARGETS) + 1 and set(table.met) <= {"yes", "no"}
@@ -84,17 +86,17 @@ def test_target_table_says_met_or_not_from_the_numbers():
 
 
 def test_bench_run_and_method_verdict():
-    from robo.performance import bench_run, lu_flops, method_verdict
+    from robo.book.performance import bench_run, lu_flops, method_verdict
     machine = {"runs": {"a": {"date": "2026-12-14T01:00", "commit": "abcdef123"},
                         "b": {"date": "2026-12-13T05:00", "commit": "abcdef999"}}}
     assert bench_run(machine) == {"date": "2026-12-13", "commit": "abcdef1, abcdef9"}
     assert bench_run({}) == {"date": "unknown", "commit": "unknown"}
     ev = pd.DataFrame({"pairs": [10, 10, 10, 99], "method": [
-        "plain loop", "robo.batch.cross_utilities(method='low-rank')", "robo.batch.cross_utilities(method='dense')",
-        "robo.batch.cross_utilities(method='dense')"], "speedup_vs_loop": [1.0, 5.0, 0.5, 50.0]})
+        "plain loop", "robo.engine.batch.cross_utilities(method='low-rank')", "robo.engine.batch.cross_utilities(method='dense')",
+        "robo.engine.batch.cross_utilities(method='dense')"], "speedup_vs_loop": [1.0, 5.0, 0.5, 50.0]})
     assert method_verdict({"evaluation": ev}) == ("The low-rank method, the fastest of them here, is the default. "
                                                   "Slower than the plain loop: dense.")
     assert "not the fastest here: dense" in method_verdict({"evaluation": ev.assign(speedup_vs_loop=[1, 2, 3, 0])})
     assert lu_flops(3) == pytest.approx(2 / 3 * 27 + 18)
-    from robo.performance import solve_gflops
+    from robo.book.performance import solve_gflops
     assert solve_gflops(n=50, repeats=1) > 0

@@ -5,7 +5,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from robo import plots  # noqa: E402
+from robo.book import plots  # noqa: E402
 
 
 def test_transition_matrices_draw_one_panel_per_action():

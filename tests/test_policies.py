@@ -1,14 +1,21 @@
 """Random optimal policies (Sect. 6), extension (Sect. 5) and utility bounds (Sect. 4)."""
 import numpy as np
 import pytest
+from conftest import worlds
 from hypothesis import given
 
-from conftest import worlds
-from robo.blockworld import World, state_action_space
-from robo.mdp import evaluate, utility, value_iteration
-from robo.policies import (extend, optimal_actions, optimal_policy, optimal_values, random_optimal_policy,
-                           random_policy, restrict)
-from robo.realization import realize
+from robo.blockworld.realization import realize
+from robo.blockworld.simulator import World, state_action_space
+from robo.formalism.mdp import evaluate, utility, value_iteration
+from robo.formalism.policies import (
+    extend,
+    optimal_actions,
+    optimal_policy,
+    optimal_values,
+    random_optimal_policy,
+    random_policy,
+    restrict,
+)
 
 GAMMA = 0.95
 
@@ -65,7 +72,7 @@ def test_tie_rules_pick_first_or_last_optimal_action():
 
 
 def test_every_tie_rule_takes_its_most_preferred_optimal_action():
-    from robo.policies import PREFERENCES
+    from robo.formalism.policies import PREFERENCES
     m = realize(World())
     mask = optimal_actions(m)
     for rule, order in PREFERENCES.items():

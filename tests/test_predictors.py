@@ -3,13 +3,23 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from robo.blockworld import World
-from robo.families import parse_family
-from robo.policies import optimal_actions, optimal_values, random_policy
-from robo.mdp import utility
-from robo.predictors import (COMBINATION, FEATURES, TRANSFER, block_geometry, evaluate_predictors, family_coverage,
-                             features, held_out_predictions, state_count_summary, top_k_hit_rate)
-from robo.realization import observe
+from robo.beyond.predictors import (
+    COMBINATION,
+    FEATURES,
+    TRANSFER,
+    block_geometry,
+    evaluate_predictors,
+    family_coverage,
+    features,
+    held_out_predictions,
+    state_count_summary,
+    top_k_hit_rate,
+)
+from robo.blockworld.families import parse_family
+from robo.blockworld.realization import observe
+from robo.blockworld.simulator import World
+from robo.formalism.mdp import utility
+from robo.formalism.policies import optimal_actions, optimal_values, random_policy
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +138,7 @@ def test_evaluate_predictors_scores_perfect_and_reversed_features():
 
 
 def test_state_count_summary_on_one_block():
-    from robo import batch
+    from robo.engine import batch
     family = parse_family("one-block")
     u, n_states = batch.generalization_utilities(family.worlds, closed_under_symmetry=True)
     table = pd.DataFrame({"family": "one-block", "n_states": n_states, "utility": u})
@@ -141,7 +151,9 @@ def test_state_count_summary_on_one_block():
 def test_score_table_and_plots():
     import matplotlib
     matplotlib.use("Agg")
-    from robo.predictors import plot_feature, plot_scores, score_table
+    from robo.beyond.predictors import score_table
+    from robo.book.plots import predictor_feature as plot_feature
+    from robo.book.plots import predictor_scores as plot_scores
     rng = np.random.default_rng(2)
     table = pd.DataFrame({"family": np.repeat(["a", "b"], 20), "n_states": rng.normal(size=40),
                           "reward_mean": rng.normal(size=40), "utility": rng.normal(size=40)})
@@ -157,7 +169,7 @@ def test_score_table_and_plots():
 
 
 def test_features_of_symmetric_worlds_tie_exactly():
-    from robo.symmetry import transform
+    from robo.blockworld.symmetry import transform
     world = World(((1, 2), (5, 4), (6, 0)))
     images = [transform(world, g) for g in range(8)]
     R = observe(images)
@@ -168,7 +180,7 @@ def test_features_of_symmetric_worlds_tie_exactly():
 
 
 def test_a_feature_constant_within_each_family_is_not_tested_pooled_but_is_over_a_common_family():
-    from robo.predictors import all_scores, common_scope, constant_within, score
+    from robo.beyond.predictors import all_scores, common_scope, constant_within, score
     rng = np.random.default_rng(3)
     family = np.repeat(["a", "b"], 20)
     blocks = np.repeat([1.0, 2.0], 20)
@@ -192,8 +204,8 @@ def test_a_feature_constant_within_each_family_is_not_tested_pooled_but_is_over_
 
 
 def test_common_utility_is_the_utility_over_the_common_family():
-    from robo import experiments
-    from robo.predictors import predictor_table
+    from robo.beyond.predictors import predictor_table
+    from robo.paper import experiments
     table = predictor_table(("random:1:4:0", "random:2:5:1"), common="random:2:5:1")
     own = table[table.family == "random:2:5:1"]
     assert np.allclose(own.common_utility, own.utility, atol=1e-12)  # the common family is their own family
@@ -204,7 +216,7 @@ def test_common_utility_is_the_utility_over_the_common_family():
 
 
 def test_verdicts_follow_the_numbers():
-    from robo.predictors import blocks_verdict, combination_verdict, state_count_verdict
+    from robo.beyond.predictors import blocks_verdict, combination_verdict, state_count_verdict
     summary = pd.DataFrame({"scope": ["a", "b"], "best_feature": ["n_states", "tie_share"],
                             "best_spearman": [0.7, -0.5], "held_out": [0.4, 0.6], "other_families": [0.8, np.nan]})
     text = combination_verdict(summary)

@@ -7,8 +7,8 @@ import sys
 import pytest
 
 from robo import World
-from robo.recover import Objective, anneal, canonical, canonical_layouts, exhaustive, n_classes
-from robo.symmetry import transform
+from robo.blockworld.symmetry import transform
+from robo.paper.recover import Objective, anneal, canonical, canonical_layouts, exhaustive, n_classes
 
 
 def test_symmetry_classes_are_counted_and_named_consistently():

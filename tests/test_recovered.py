@@ -4,11 +4,27 @@ import pandas as pd
 import pytest
 
 from robo import World
-from robo.recover import TARGET, numbers, own_targets, residuals
-from robo.recovered import (CELLS, TIE_DEPENDENT, cross_cells, cross_summary, cross_table, examples_table, load,
-                            plot_recovered, reconstruction_summary, search_summary, tie_breaking_scores, tie_breakings,
-                            tie_rule_description, tie_rule_evidence, tie_rule_glue, tie_rules_table, world_statuses)
-from robo.scorecard import published
+from robo.book.plots import recovered_worlds
+from robo.paper.published import published
+from robo.paper.recover import TARGET, numbers, own_targets, residuals
+from robo.paper.recovered import (
+    CELLS,
+    TIE_DEPENDENT,
+    cross_cells,
+    cross_summary,
+    cross_table,
+    examples_table,
+    load,
+    reconstruction_summary,
+    search_summary,
+    tie_breaking_scores,
+    tie_breakings,
+    tie_rule_description,
+    tie_rule_evidence,
+    tie_rule_glue,
+    tie_rules_table,
+    world_statuses,
+)
 
 
 @pytest.fixture(scope="module")
@@ -135,7 +151,7 @@ def test_statuses_and_drawings_say_what_each_world_is(stored):
     out = world_statuses({"B0": World(), "B2": stored["B2"], "B3": mine}, stored)
     assert set(out) == {"B2_reconstructed", "B2_status", "B3_reconstructed", "B3_status", "worlds_status"}
     assert out["B2_reconstructed"] and not out["B3_reconstructed"] and "of your choosing" in out["B3_status"]
-    fig = plot_recovered({"B2": stored["B2"], "B3": mine}, stored)
+    fig = recovered_worlds({"B2": stored["B2"], "B3": mine}, stored)
     assert [ax.get_title() for ax in fig.axes] == ["B2 (reconstructed)", "B3 (your world)"]
     summary = reconstruction_summary(stored)
     matched = {("Fig. 2" if n == "fig2" else n) for n, w in stored.record["worlds"].items() if w["matches"]}

@@ -3,8 +3,8 @@ import json
 
 import pytest
 
-from robo.chapters import CHAPTERS
-from robo.reproduce import plan
+from robo.book.chapters import CHAPTERS
+from robo.book.reproduce import plan
 
 STEMS = [c.stem for c in CHAPTERS]
 

@@ -1,13 +1,12 @@
 """The reinforcement function of Sect. 3 and its two readings."""
 import numpy as np
 import pytest
+from conftest import worlds
 from hypothesis import given
 
-from conftest import worlds
-
-from robo.blockworld import decode, encode, state_action_space
-from robo.realization import observe
-from robo.rewards import PRECEDENCE, RewardFunction
+from robo.blockworld.realization import observe
+from robo.blockworld.rewards import PRECEDENCE, RewardFunction
+from robo.blockworld.simulator import decode, encode, state_action_space
 
 ALL = np.arange(state_action_space().n_states)
 

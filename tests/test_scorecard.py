@@ -1,8 +1,9 @@
 """The scorecard: statuses, missing results, non-default runs, stand-ins and the verdicts for prose."""
 import pytest
 
-from robo.chapters import chapter
-from robo.scorecard import PUBLISHED, agreement, published, scorecard, stand_ins, summary
+from robo.book.chapters import chapter
+from robo.book.scorecard import scorecard, stand_ins, status, summary
+from robo.paper.published import PUBLISHED, published
 
 STEMS = tuple(dict.fromkeys(p.stem for p in PUBLISHED))
 
@@ -67,10 +68,7 @@ def test_rows_from_a_run_with_other_parameters_say_so():
     assert s["n_non_default"] == len(ours) and "one-block, run with gamma=0.9" in s["non_default"]
 
 
-def test_agreement_judges_at_the_printed_precision():
-    assert agreement({"example3_B0_pi0": 19.2642, "example3_B0_rand": -4.4733}) == \
-        "equal at the printed precision to the paper's 19.264 and -4.473"
-    off = agreement({"example3_B0_pi0": 19.2642, "example3_B0_rand": -4.4720}, ["example3_B0_rand"])
-    assert off.startswith("not equal at the printed precision to the paper's -4.473") and "off by 0.001" in off
-    with pytest.raises(ValueError, match="no published number has key 'nope'"):
-        published("nope")
+def test_status_is_exact_at_the_printed_precision_then_close_then_differs():
+    p = published("utility_max", "one-block")  # 14.873
+    assert status(p, 14.8733, 0.01) == "exact" and status(p, 14.9, 0.01) == "close"
+    assert status(p, 16.0, 0.01) == "differs" and status(p, None, 0.01) == "not-reproducible"

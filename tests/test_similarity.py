@@ -3,15 +3,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from robo import batch
-from robo.extension import SIMILAR, Extension
-from robo.families import parse_family
-from robo.similarity import STAND_INS, compare_extensions, example_2, extension_summary
+from robo.beyond.similarity import compare_extensions, example_2, extension_summary
+from robo.blockworld.extension import SIMILAR, Extension
+from robo.blockworld.families import parse_family
+from robo.engine import batch
+from robo.paper.recovered import stand_ins
 
 
 def test_example_2_with_both_rules():
     table = example_2()
-    assert list(table.index) == list(STAND_INS)
+    assert list(table.index) == list(stand_ins())
     b1 = table.loc["B1"]
     # B1 knows all its states: both rules agree there, and its optimal policy is optimal
     assert b1.known == 1.0
@@ -66,20 +67,21 @@ def test_extension_summary_reads_the_table():
 def test_one_block_board_and_plots():
     import matplotlib
     matplotlib.use("Agg")
-    from robo.similarity import extension_summaries, one_block_board, plot_change, plot_comparison
+    from robo.beyond.similarity import extension_summaries, one_block_board
+    from robo.book.plots import extension_change, extension_comparison
     table = compare_extensions(parse_family("one-block"))
     board = one_block_board(table, "similar")
     assert board[1, 3] == table.similar[table.blocks == ((1, 3),)].item()
     assert np.allclose(board, board.T) and np.allclose(board, board[::-1])  # the symmetry of the square
     summaries = extension_summaries({"one-block": table})
     assert summaries.loc["one-block", "mean_change"] == pytest.approx(table.change.mean())
-    assert len(plot_comparison(table).collections[0].get_offsets()) == 64
-    assert len(plot_change(table).collections[0].get_offsets()) == 64
+    assert len(extension_comparison(table).collections[0].get_offsets()) == 64
+    assert len(extension_change(table).collections[0].get_offsets()) == 64
 
 
 def test_extended_policies_feed_the_cross_evaluation():
-    from robo.realization import observe
-    from robo.similarity import extended_policies
+    from robo.beyond.similarity import extended_policies
+    from robo.blockworld.realization import observe
     family = parse_family("random:2:8:7")
     R = observe(family.worlds)
     policies = extended_policies(R, "similar")
@@ -90,7 +92,7 @@ def test_extended_policies_feed_the_cross_evaluation():
 
 
 def test_knowledge_verdict_follows_the_signs():
-    from robo.similarity import knowledge_verdict
+    from robo.beyond.similarity import knowledge_verdict
     least = pd.Series({"change_vs_states": -0.5, "change_vs_coverage": -0.52})
     assert knowledge_verdict(least, "two-block") == (
         "It helps most where the training world knows least over the two-block family: the change correlates with "

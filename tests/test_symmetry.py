@@ -1,13 +1,14 @@
 """The symmetry of the square: rotations keep a realization, mirrors mirror it."""
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
-
 from conftest import worlds
-from robo.blockworld import World
-from robo.families import all_worlds
-from robo.realization import realize
-from robo.symmetry import MIRROR_ACTIONS, classes, is_mirror, mirror_states, transform
+from hypothesis import given
+from hypothesis import strategies as st
+
+from robo.blockworld.families import all_worlds
+from robo.blockworld.realization import realize
+from robo.blockworld.simulator import World
+from robo.blockworld.symmetry import MIRROR_ACTIONS, classes, is_mirror, mirror_states, transform
 
 rotations = st.sampled_from([1, 2, 3])
 mirrors = st.sampled_from([4, 5, 6, 7])

@@ -2,10 +2,10 @@
 import pandas as pd
 import pytest
 
-from robo import experiments, three_block
-from robo.blockworld import World
-from robo.chapters import chapter
-from robo.families import parse_family
+from robo.blockworld.families import parse_family
+from robo.blockworld.simulator import World
+from robo.book.chapters import chapter
+from robo.paper import experiments, three_block
 
 
 def test_the_record_names_its_family_settings_and_machine():

@@ -1,0 +1,128 @@
+"""The Robo blockworld as a Gymnasium environment, ``robo/Blockworld-v0``.
+
+Needs the optional extra ``gym`` (``pip install .[gym]``); ``import robo``
+registers the id whenever gymnasium is installed::
+
+    import gymnasium, robo
+    env = gymnasium.make("robo/Blockworld-v0", world=[(3, 4)])
+    obs, info = env.reset(seed=0)
+
+- Observation: the four sensor readings (forward, left, right, back), each
+  in 0..range, as ``MultiDiscrete([range + 1] * 4)``; ``info["state"]`` is the
+  reading's state number and ``info["pose"]`` the robot's pose.
+- Actions: ``Discrete(3)``, forward, left, right (:data:`robo.blockworld.simulator.ACTIONS`).
+- Reward: R(s', a, s) of the given :class:`robo.blockworld.rewards.RewardFunction`.
+- ``reset(seed=...)`` places the robot at a pose drawn uniformly from the
+  realization's start poses with the env's own ``np_random``.
+- Episodes never terminate (the blockworld has no terminal state); ``make``
+  truncates them after :data:`robo.blockworld.sampling.EPISODE_STEPS` = 200 steps
+  (``max_episode_steps=`` overrides), when the neglected discounted tail is
+  below ``gamma**200 / (1 - gamma) < 1e-3`` for the paper's gamma.
+
+The dynamics come from :mod:`robo.sampling`, built from the same pose-level
+arrays as :func:`robo.blockworld.realization.observe`. With ``dynamics="realization"``
+(default) the observed process is exactly the realization's MDP, so the
+frequencies of observed transitions converge to P(s'|a, s) whatever the
+policy; ``dynamics="pose"`` keeps the true pose, the physical robot, whose
+transitions lie in P's support but whose frequencies follow its own visits.
+See :mod:`robo.sampling` for why both are offered.
+"""
+from __future__ import annotations
+
+import operator
+from collections.abc import Iterable
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from robo.blockworld.realization import observe
+from robo.blockworld.rewards import RewardFunction
+from robo.blockworld.sampling import DYNAMICS, EPISODE_STEPS, check_dynamics, sampler
+from robo.blockworld.simulator import ACTIONS, SENSORS, SimulatorOptions, World, decode, draw
+
+ENV_ID = "robo/Blockworld-v0"
+
+
+def _world(world) -> World:
+    if isinstance(world, World):
+        return world
+    if isinstance(world, (str, bytes)) or not isinstance(world, Iterable):
+        raise ValueError(f"world must be a World or a list of (row, col) cells, got {world!r}")
+    return World(tuple(world))
+
+
+class BlockworldEnv(gymnasium.Env):
+    """One Robo blockworld; see the module docstring.
+
+    world
+        A :class:`robo.blockworld.simulator.World` or its cell list ``[(row, col), ...]``.
+    options, reward
+        The simulator's readings and the reinforcement function, as for
+        :func:`robo.blockworld.realization.realize`.
+    dynamics
+        ``"realization"`` (default) or ``"pose"``, see :mod:`robo.sampling`.
+    render_mode
+        ``None`` or ``"ansi"`` (the world as text, the robot as an arrow).
+    """
+
+    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+
+    def __init__(self, world=(), options: SimulatorOptions = SimulatorOptions(),
+                 reward: RewardFunction = RewardFunction(), dynamics: str = "realization",
+                 render_mode: str | None = None):
+        if not isinstance(options, SimulatorOptions):
+            raise ValueError(f"options must be a SimulatorOptions, got {options!r}")
+        if not isinstance(reward, RewardFunction):
+            raise ValueError(f"reward must be a RewardFunction, got {reward!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        self.world = _world(world)
+        self.options, self.reward_function = options, reward
+        self.dynamics = check_dynamics(dynamics)
+        self.render_mode = render_mode
+        self.realization = observe([self.world], options, reward)
+        self.sampler = sampler(self.realization, dynamics)
+        base = options.sensor_range + 1
+        self.observation_space = spaces.MultiDiscrete(np.full(len(SENSORS), base, np.int64))
+        self.action_space = spaces.Discrete(len(ACTIONS))
+        self.pose: int | None = None
+        shown = self.sampler.state[0]  # global state of each pose, -1 where the robot never is
+        self._codes = np.where(shown >= 0, self.realization.states[shown], -1).tolist()
+        self._readings = decode(np.maximum(self._codes, 0), options.sensor_range).astype(np.int64)
+
+    def _observe(self) -> tuple[np.ndarray, dict]:
+        return self._readings[self.pose].copy(), {"state": self._codes[self.pose], "pose": self.pose}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.pose = int(self.sampler.reset(0, self.np_random.random()))
+        return self._observe()
+
+    def step(self, action):
+        if self.pose is None:
+            raise ValueError("call reset() before step()")
+        try:
+            a = operator.index(action)
+        except TypeError:
+            a = -1
+        if isinstance(action, bool) or not 0 <= a < len(ACTIONS):
+            raise ValueError(f"action must be 0 (forward), 1 (left) or 2 (right), got {action!r}")
+        u = self.np_random.random() if self.dynamics == "realization" else 0.0
+        self.pose, reward = self.sampler.step_one(0, self.pose, a, u)
+        obs, info = self._observe()
+        return obs, float(reward), False, False, info
+
+    def render(self):
+        if self.render_mode == "ansi":
+            return draw(self.world, self.pose) + "\n"
+        return None
+
+
+def register() -> None:
+    """Register ``robo/Blockworld-v0`` with gymnasium (once)."""
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point="robo.blockworld.gym_env:BlockworldEnv", max_episode_steps=EPISODE_STEPS)
+
+
+__all__ = ["BlockworldEnv", "DYNAMICS", "ENV_ID", "EPISODE_STEPS", "register"]

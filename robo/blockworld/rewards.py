@@ -1,0 +1,81 @@
+"""The reinforcement function of Sect. 3, kept apart from the environment.
+
+With ``d = sum_i (s'_i - s_i)``, the paper prints::
+
+    R(s', a, s) = +1  if s'_i <= 3 for i = 1..4, or d <= -1,
+                  -1  if it bumps into the wall, or d >= 0.0,
+                   0  else.
+
+With integer sensors, ``d <= -1`` and ``d >= 0`` cover every case and leave
+"0 else" unreachable, so the extraction probably turned strict inequalities
+into non-strict ones. :class:`RewardFunction` names both readings.
+
+A bump needs no knowledge of the world: the robot bumps exactly when the
+sensor facing its move (forward for forward, left for left, right for right)
+reads the maximum, an adjacent obstacle. So ``R`` is a function on the state
+action space alone, as the paper's separation requires.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robo.blockworld.simulator import SIZE, decode
+from robo.formalism.mdp import check_choice, is_integer
+
+INEQUALITIES = ("strict", "literal")
+PRECEDENCE = ("reward", "punish")
+MOVE_SENSOR = (0, 1, 2)  # the sensor facing each action's move: forward, left, right
+
+
+@dataclass(frozen=True)
+class RewardFunction:
+    """Sect. 3's R(s', a, s), with its two open readings named.
+
+    far
+        +1 when every successor sensor reads at most ``far`` (3 in the paper).
+    inequalities
+        ``"strict"``: +1 if ``d < -1``, -1 if ``d > 0``, so ``d`` in {-1, 0}
+        earns 0. ``"literal"``: +1 if ``d <= -1``, -1 if ``d >= 0``, as printed.
+        Default ``"strict"``: only it reproduces the empty-world utilities.
+    precedence
+        Which case wins when a +1 and a -1 condition both hold, as when the
+        robot moves towards an obstacle but every sensor still reads at most
+        ``far``. ``"reward"`` (default): +1, the order printed; it alone
+        reproduces Sect. 9.2. ``"punish"``: -1. (A bump never conflicts under
+        strict thresholds: it leaves an adjacent obstacle and the sum unchanged.)
+    """
+
+    far: int = 3
+    inequalities: str = "strict"
+    precedence: str = "reward"
+
+    def __post_init__(self):
+        if not is_integer(self.far) or not 0 <= self.far <= SIZE:
+            raise ValueError(f"far must be an integer from 0 to {SIZE}, got {self.far!r}")
+        check_choice("inequalities", self.inequalities, INEQUALITIES)
+        check_choice("precedence", self.precedence, PRECEDENCE)
+
+    def __call__(self, s, a, s_next, sensor_range: int = 5) -> np.ndarray:
+        """R(s', a, s) for arrays of state numbers ``s``, actions ``a`` and ``s_next`` (broadcast)."""
+        before, after = decode(s, sensor_range), decode(s_next, sensor_range)
+        a = np.asarray(a)
+        d = after.sum(-1) - before.sum(-1)
+        facing = np.choose(a, [before[..., k] for k in MOVE_SENSOR])
+        bumped = facing == sensor_range
+        if self.inequalities == "strict":
+            plus, minus = d < -1, d > 0
+        else:
+            plus, minus = d <= -1, d >= 0
+        plus = plus | np.all(after <= self.far, axis=-1)
+        minus = minus | bumped
+        first, second = (plus, minus) if self.precedence == "reward" else (minus, plus)
+        value_first, value_second = (1, -1) if self.precedence == "reward" else (-1, 1)
+        return np.where(first, value_first, np.where(second, value_second, 0)).astype(float)
+
+    def table(self, states: np.ndarray, n_actions: int = 3, sensor_range: int = 5) -> np.ndarray:
+        """``R[a, i, j] = R(states[j], a, states[i])``, shape ``(A, n, n)``."""
+        states = np.asarray(states, np.int64)
+        a = np.arange(n_actions)[:, None, None]
+        return self(states[None, :, None], a, states[None, None, :], sensor_range)

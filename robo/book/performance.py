@@ -1,0 +1,241 @@
+"""The benchmarks' results as tables and a plot, for the book's Performance page.
+
+``python -m benchmarks`` (``make benchmark``) writes one CSV per benchmark and
+``machine.json`` to ``benchmarks/results/``; :func:`load_results` reads them
+back, :func:`plot_scaling` draws the scaling benchmark, the ``*_numbers``
+functions pick the page's numbers out of the tables, and :func:`target_table`
+checks them against the goals (:data:`GOALS`).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from robo import paths
+from robo.book.scorecard import join_and
+
+TABLES = ("two_block", "two_block_symmetry", "value_iteration", "evaluation", "scaling", "memory")
+STAGES = ("build", "solve", "cross-evaluation")
+
+
+def load_results(directory: str | Path | None = None) -> tuple[dict[str, pd.DataFrame], dict]:
+    """``({name: table}, machine)`` for every benchmark table present in ``directory``."""
+    directory = paths.benchmark_results() if directory is None else Path(directory)
+    tables = {name: pd.read_csv(directory / f"{name}.csv") for name in TABLES if (directory / f"{name}.csv").exists()}
+    machine_file = directory / "machine.json"
+    return tables, json.loads(machine_file.read_text()) if machine_file.exists() else {}
+
+
+def median_deviations(family) -> float:
+    """The median k over the (policy, world) pairs of ``family``'s experiment: the size of the low-rank systems.
+
+    k is the number of a world's states where a trained policy's row differs
+    from the world's reference row (see :mod:`robo.batch`).
+    """
+    import numpy as np
+
+    from robo.blockworld.realization import observe
+    from robo.engine import batch
+    p = batch.plan(family.worlds, family.closed_under_symmetry)
+    realizations = observe([family.worlds[i] for i in p.evaluated])
+    rows, ids = batch.distinct_rows(batch.train(realizations.subset(p.trained)))
+    counts = []
+    for w in range(len(realizations)):
+        held = ids[:, realizations.local_states(w)]
+        counts.append((held != batch._mode(held, rows.shape[0])[None, :]).sum(1))
+    return float(np.median(np.concatenate(counts)))
+
+
+# --- The page's numbers, from the tables -------------------------------------------------------------
+
+def _row(table: pd.DataFrame, column: str, start: str) -> pd.Series:
+    rows = table[table[column].astype(str).str.startswith(start)]
+    if rows.empty:
+        raise ValueError(f"no row whose {column} starts with {start!r}")
+    return rows.iloc[0]
+
+
+def bench_run(machine: dict) -> dict:
+    """``date`` (the earliest, YYYY-MM-DD) and ``commit`` (short; all runs' commits, if they differ) of the results."""
+    runs = machine.get("runs", {}).values()
+    commits = sorted({r["commit"][:7] for r in runs})
+    return {"date": min(r["date"] for r in runs)[:10] if runs else "unknown",
+            "commit": ", ".join(commits) if commits else "unknown"}
+
+
+def two_block_numbers(tables: dict) -> dict:
+    """Benchmarks 1 and 2: the two-block CLI with and without symmetry against the baseline, and its peak memory."""
+    sym, nosym, memory = tables["two_block_symmetry"], tables["two_block"], tables["memory"]
+    cli, cli_nosym = _row(sym, "stage", "robo rank"), _row(nosym, "stage", "robo rank")
+    return {"cli_s": float(cli.robo_s), "cli_repeats": int(cli.robo_repeats), "baseline_s": float(cli.baseline_s),
+            "cli_speedup": float(cli.speedup), "nosym_s": float(cli_nosym.robo_s),
+            "nosym_baseline_s": float(cli_nosym.baseline_s),
+            "peak_mb": float(_row(memory, "what", "robo rank --family two-block --json").peak_rss_mb)}
+
+
+def value_iteration_numbers(tables: dict) -> dict:
+    """Benchmark 3: robo's value iteration against pymdptoolbox, with its stopping rule and at robo's sweeps."""
+    vi = tables["value_iteration"]
+    own = _row(vi, "implementation", "robo.batch")
+    theirs = _row(vi, "implementation", "pymdptoolbox ValueIteration, per world (construct")
+    same = _row(vi, "implementation", "pymdptoolbox ValueIteration, per world, run")
+    return {"vi_s": float(own.seconds), "vi_sweeps": float(own.sweeps_median), "pmdp_s": float(theirs.seconds),
+            "pmdp_speedup": float(theirs.robo_speedup), "pmdp_sweeps": float(theirs.sweeps_median),
+            "pmdp_error": float(theirs.max_error_vs_exact), "pmdp_same_s": float(same.seconds),
+            "pmdp_same_speedup": float(same.robo_speedup)}
+
+
+def evaluation_numbers(tables: dict) -> dict:
+    """Benchmark 4: each evaluation method against the per-pair loop, on the smallest, middle and largest pair set."""
+    ev = tables["evaluation"]
+    sizes = np.sort(ev.pairs.unique())
+    sets = {"small": ev[ev.pairs == sizes[0]], "mid": ev[ev.pairs == sizes[len(sizes) // 2]],
+            "big": ev[ev.pairs == sizes[-1]]}
+
+    def speed(frame, method):
+        return float(frame[frame.method.str.contains(method, regex=False)].speedup_vs_loop.iloc[0])
+
+    out = {f"{name}_pairs": int(frame.pairs.iloc[0]) for name, frame in sets.items()}
+    out.update({f"lowrank_{name}": speed(frame, "low-rank") for name, frame in sets.items()})
+    out.update({f"{m}_small": speed(sets["small"], m) for m in ("dense", "sparse", "iterative")})
+    big = sets["big"]
+    out["lowrank_big_rate"] = float(big[big.method.str.contains("low-rank")].pairs_per_s.iloc[0])
+    return out
+
+
+def method_verdict(tables: dict) -> str:
+    """Which exact evaluation method of benchmark 4 is fastest on the smallest pair set, and which are slower than the loop."""
+    ev = tables["evaluation"]
+    small = ev[(ev.pairs == ev.pairs.min()) & ev.method.str.startswith("robo.engine.batch.cross_utilities")]
+    name = small.method.str.extract(r"method='([^']+)'")[0]
+    speed = dict(zip(name, small.speedup_vs_loop))
+    fastest = max(speed, key=speed.get)
+    slower = [m for m, x in speed.items() if x < 1]
+    text = ("The low-rank method, the fastest of them here, is the default." if fastest == "low-rank" else
+            f"The default, the low-rank method, is not the fastest here: {fastest} is.")
+    if slower:
+        text += f" Slower than the plain loop: {', '.join(slower)}."
+    return text
+
+
+# --- The goals the fast path was built to meet ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Goal:
+    """One goal of the fast path: ``measured`` (a key of the page's numbers) ``at most``/``at least`` ``limit``.
+
+    ``target`` is formatted with the page's numbers (e.g. ``{small_pairs:,}``).
+    """
+
+    target: str
+    measured: str
+    limit: float
+    at_most: bool
+    unit: str
+
+    def met(self, value: float) -> bool:
+        return value <= self.limit if self.at_most else value >= self.limit
+
+
+GOALS = (
+    Goal("`robo rank --family two-block` end to end, process start included", "cli_s", 20.0, True, "s"),
+    Goal("the same, stretch goal", "cli_s", 5.0, True, "s"),
+    Goal("peak memory of that run", "peak_mb", 2048.0, True, "MB"),
+    Goal("batched evaluation against the per-pair loop, on {small_pairs:,} pairs", "lowrank_small", 20.0, False, "×"),
+    Goal("the same on {mid_pairs:,} pairs (the experiment with symmetry)", "lowrank_mid", 20.0, False, "×"),
+    Goal("the same on {big_pairs:,} pairs (the experiment without symmetry)", "lowrank_big", 20.0, False, "×"),
+    Goal("solving every two-block realization against pymdptoolbox, its own stopping rule", "pmdp_speedup", 5.0,
+           False, "×"),
+    Goal("the same, pymdptoolbox run for robo's sweeps (same values)", "pmdp_same_speedup", 5.0, False, "×"),
+)
+
+
+def _amount(value: float, unit: str) -> str:
+    return f"{value:.1f}×" if unit == "×" else f"{value:,.0f} MB" if unit == "MB" else f"{value:,.1f} {unit}"
+
+
+def target_table(numbers: dict, machine: dict, targets=GOALS) -> pd.DataFrame:
+    """The targets against the measurements: columns ``target``, ``goal``, ``measured``, ``met`` (yes/no).
+
+    ``numbers`` holds the page's numbers (:func:`two_block_numbers`,
+    :func:`evaluation_numbers`, :func:`value_iteration_numbers`); the answer
+    check (best world 126 states, same ranking as the baseline) comes from
+    ``machine["check-symmetry"]``.
+    """
+    rows = [{"target": t.target.format(**numbers), "goal": f"{'≤' if t.at_most else '≥'} {_amount(t.limit, t.unit)}",
+             "measured": _amount(numbers[t.measured], t.unit), "met": "yes" if t.met(numbers[t.measured]) else "no"}
+            for t in targets]
+    check = machine.get("check-symmetry", {})
+    same = check.get("best_n_states") == 126 and check.get("same_ranking") is True
+    rows.append({"target": "the answer of the unoptimized path (the baseline)", "goal": "best world 126 states",
+                 "measured": f"best world {check.get('best_n_states')} states, same ranking: "
+                             f"{check.get('same_ranking')}, max difference {check.get('max_difference', np.nan):.1e}",
+                 "met": "yes" if same else "no"})
+    return pd.DataFrame(rows)
+
+
+def lu_flops(k: float) -> float:
+    """Floating-point operations of solving one k×k system by LU: 2/3 k³ + 2 k²."""
+    return 2 / 3 * k ** 3 + 2 * k ** 2
+
+
+def solve_gflops(n: int = 1000, repeats: int = 3, seed: int = 0) -> float:
+    """GFLOP/s of one ``numpy.linalg.solve`` of a random n×n system on one BLAS thread (the best of ``repeats``)."""
+    import time
+
+    from threadpoolctl import threadpool_limits
+    rng = np.random.default_rng(seed)
+    a, b = rng.random((n, n)) + n * np.eye(n), rng.random(n)
+    best = np.inf
+    with threadpool_limits(1):
+        for _ in range(repeats):
+            start = time.perf_counter()
+            np.linalg.solve(a, b)
+            best = min(best, time.perf_counter() - start)
+    return lu_flops(n) / best / 1e9
+
+
+def missed_bounds(table: pd.DataFrame, numbers: dict, median_k: float, large_gflops: float | None = None) -> str:
+    """What bounds each missed target of :func:`target_table`, with the measurements; "" if none is missed.
+
+    ``numbers`` as for :func:`target_table`, ``median_k`` from
+    :func:`median_deviations`, ``large_gflops`` (optional) a large solve's
+    rate on one core (:func:`solve_gflops`) to compare with.
+    """
+    missed = set(table.target[table.met == "no"])
+    by_key = {t.measured for t in GOALS if t.target.format(**numbers) in missed}
+    parts = []
+    if by_key & {"lowrank_small", "lowrank_mid", "lowrank_big"}:
+        gflops = numbers["lowrank_big_rate"] * lu_flops(median_k) / 1e9
+        parts.append(
+            f"Batched evaluation reaches {numbers['lowrank_small']:.1f}×, {numbers['lowrank_mid']:.1f}× and "
+            f"{numbers['lowrank_big']:.1f}× against the per-pair loop ({numbers['small_pairs']:,}, "
+            f"{numbers['mid_pairs']:,} and {numbers['big_pairs']:,} pairs), short of 20× on "
+            + join_and([f"{numbers[size + '_pairs']:,}" for size in ("small", "mid", "big")
+                     if f"lowrank_{size}" in by_key]) + " pairs. What bounds it is Python "
+            f"and numpy overhead per call, not arithmetic: each pair is a small k×k solve (k = {median_k:.0f} at the "
+            f"median), and at {numbers['lowrank_big_rate']:,.0f} pairs per second these solves do about "
+            f"{gflops:.2f} GFLOP/s ({lu_flops(median_k):,.0f} flops each)"
+            + (f", where one large solve on one core of this machine runs at {large_gflops:.1f} GFLOP/s"
+               if large_gflops else "")
+            + "; gathering the entries and calling the solver costs more than the solves."
+            + (" The ratio grows with the pair set, as the per-world work is shared by more pairs."
+               if numbers["lowrank_small"] < numbers["lowrank_mid"] < numbers["lowrank_big"] else ""))
+    if "pmdp_speedup" in by_key:
+        parts.append(
+            f"Against pymdptoolbox with its own stopping rule robo is {numbers['pmdp_speedup']:.1f}×, short of 5×; "
+            f"that rule stops after a median of {numbers['pmdp_sweeps']:.0f} sweeps where robo's takes "
+            f"{numbers['vi_sweeps']:.0f}, with values off by up to {numbers['pmdp_error']:.1f}"
+            + (", so it does less work for a worse answer" if numbers["pmdp_sweeps"] < numbers["vi_sweeps"] else "")
+            + f". Run for robo's sweeps to the same values, pymdptoolbox takes "
+            f"{numbers['pmdp_same_s']:.1f} s against robo's {numbers['vi_s']:.2f} s: "
+            f"{numbers['pmdp_same_speedup']:.0f}×.")
+    other = missed - {t.target.format(**numbers) for t in GOALS if t.measured in
+                      {"lowrank_small", "lowrank_mid", "lowrank_big", "pmdp_speedup"}}
+    if other:
+        parts.append("Also missed: " + "; ".join(sorted(other)) + ".")
+    return " ".join(parts)

@@ -1,0 +1,376 @@
+"""The paper's computations as plain functions of declared settings.
+
+Each takes the simulator options, the reward function, the tie rule and γ
+explicitly, and returns values or a tidy DataFrame.
+What the chapters glue from these results is in :mod:`robo.summaries`, and the recorded
+full three-block run in :mod:`robo.three_block`.
+"""
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from functools import lru_cache
+
+import numpy as np
+import pandas as pd
+
+from robo.blockworld.families import Family, parse_family, random_worlds
+from robo.blockworld.realization import observe, realize
+from robo.blockworld.rewards import RewardFunction
+from robo.blockworld.simulator import ACTIONS, SENSORS, SimulatorOptions, World, decode
+from robo.blockworld.symmetry import MIRROR_ACTIONS, classes, mirror_states
+from robo.engine import batch
+from robo.formalism.mdp import GAMMA, evaluate, utility
+from robo.formalism.policies import (
+    extend,
+    optimal_policy,
+    optimal_values,
+    random_optimal_policy,
+    random_policy,
+    restrict,
+)
+
+DEFAULT_OPTIONS = SimulatorOptions()
+DEFAULT_REWARD = RewardFunction()
+
+
+def world_summary(world: World, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                  ties: str = "exact", gamma: float = GAMMA) -> dict:
+    """|S_E| and the utilities of the optimal, random and random optimal policies in ``world``.
+
+    Each utility is an exact policy evaluation; "optimal" is that of a deterministic optimal policy
+    (:func:`robo.formalism.policies.optimal_policy`), so it equals "random_optimal" up to round-off.
+    """
+    m = realize(world, options, reward)
+    return {"n_states": m.n_states,
+            "optimal": utility(m, optimal_policy(m, gamma, ties=ties), gamma),
+            "random": utility(m, random_policy(m.n_states), gamma),
+            "random_optimal": utility(m, random_optimal_policy(m, gamma, ties=ties), gamma)}
+
+
+def generalize(world: World, family: Family, options: SimulatorOptions = DEFAULT_OPTIONS,
+               reward: RewardFunction = DEFAULT_REWARD, ties: str = "exact", gamma: float = GAMMA) -> float:
+    """:math:`V_{\\mathbf{E}}(\\pi^{rand*})` of ``world``'s random optimal policy over ``family``."""
+    m = realize(world, options, reward)
+    policy = extend(random_optimal_policy(m, gamma, ties=ties), m.environment)
+    return float(batch.cross_utilities(policy[None], observe(family.worlds, options, reward), gamma).mean())
+
+
+def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+         ties: str = "exact", gamma: float = GAMMA, engine=None, use_symmetry: bool = True) -> pd.DataFrame:
+    """Every world of ``family``, the one that generalizes best first (Sect. 8).
+
+    Columns: ``world`` (index in the family), ``blocks``, ``n_states``, ``utility``.
+    With ``engine`` (a :class:`robo.engine.distributed.Engine`) the work runs in
+    resumable chunks on Dask, with the same numbers, and ``table.attrs["cost"]``
+    holds the run's :class:`robo.engine.distributed.Cost`; without, in this process.
+    ``use_symmetry=False`` computes every world and pair on its own (same numbers, far slower).
+    """
+    if engine is None:
+        u, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
+                                                     family.closed_under_symmetry, use_symmetry=use_symmetry)
+    else:
+        from robo.engine import distributed
+        res = distributed.generalization_utilities(family.worlds, options, reward, gamma, ties,
+                                                   family.closed_under_symmetry, engine, use_symmetry)
+        table = _table(family.worlds, res.n_states, res.utility)
+        table.attrs["cost"] = res.cost
+        return table
+    return _table(family.worlds, n_states, u)
+
+
+def transfer(sources: Sequence[World], family: Family, options: SimulatorOptions = DEFAULT_OPTIONS,
+             reward: RewardFunction = DEFAULT_REWARD, ties: str = "exact", gamma: float = GAMMA,
+             engine=None) -> pd.DataFrame:
+    """The random optimal policy of each source world, evaluated over ``family``, best first.
+
+    For instance the best one- and two-block worlds over the three-block
+    family. Columns: ``world`` (index in ``sources``), ``blocks``,
+    ``n_states`` (|S_E| of the source world itself), ``utility``
+    (:math:`V_{\\mathbf{E}}(\\pi^{rand*})` over ``family``). ``engine`` as in :func:`rank`.
+    """
+    sources = list(sources)
+    own = observe(sources, options, reward)
+    policies = batch.train(own, gamma, ties)
+    if engine is None:
+        u = batch.family_utilities(policies, family.worlds, options, reward, gamma)
+    else:
+        from robo.engine import distributed
+        u = distributed.family_utilities(policies, family.worlds, options, reward, gamma, engine).utility
+    return _table(sources, own.n_states, u)
+
+
+def best_by_blocks(family: Family, table: pd.DataFrame, sources: Sequence[str] = ("one-block", "two-block"),
+                   options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                   ties: str = "exact", gamma: float = GAMMA, engine=None) -> pd.DataFrame:
+    """The best world of each family in ``sources`` and of ``family`` itself, all evaluated over ``family``.
+
+    ``table`` is :func:`rank` of ``family``; each source family is ranked over
+    itself and its best world's random optimal policy is evaluated over
+    ``family`` (:func:`transfer`). Columns: ``source`` (the family the world
+    is best in), ``n_blocks``, ``blocks``, ``n_states``, ``utility`` (over
+    ``family``). Does Sect. 9.1's trend, better with more blocks up to three,
+    hold? Compare the utilities down the table.
+    """
+    rows = best_over(family, sources, (), options, reward, ties, gamma, engine)
+    top = table.iloc[0]
+    rows.append({"source": family.name, "blocks": top.blocks, "n_states": int(top.n_states), "utility": float(top.utility)})
+    return by_blocks(rows)
+
+
+def best_over(family, sources, extra, options, reward, ties, gamma, engine=None) -> list[dict]:
+    """Rows of the best world of each source family, then of each ``(name, world)`` of ``extra``, over ``family``."""
+    best = [World(rank(parse_family(name), options, reward, ties, gamma).iloc[0].blocks) for name in sources]
+    names = list(sources) + [name for name, _ in extra]
+    moved = transfer(best + [w for _, w in extra], family, options, reward, ties, gamma, engine)
+    return [{"source": name, "blocks": moved.blocks[i], "n_states": int(moved.n_states[i]),
+             "utility": float(moved.utility[i])} for name, i in zip(names, np.argsort(moved.world.to_numpy()))]
+
+
+def by_blocks(rows) -> pd.DataFrame:
+    """Rows of :func:`best_over` as a table, with each world's ``n_blocks``."""
+    out = pd.DataFrame(rows)
+    out.insert(1, "n_blocks", [len(b) for b in out.blocks])
+    return out
+
+
+def _table(worlds, n_states, utility) -> pd.DataFrame:
+    table = pd.DataFrame({"world": np.arange(len(worlds)), "blocks": [w.blocks for w in worlds],
+                          "n_states": np.asarray(n_states), "utility": np.asarray(utility)})
+    return table.sort_values("utility", ascending=False, kind="stable").reset_index(drop=True)
+
+
+# --- Examples 1-4: a few named worlds -------------------------------------------------------
+
+def example_tables(worlds: dict, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                   ties: str = "exact", gamma: float = GAMMA, tie_rule: str = "first") -> dict:
+    """Tables (1), (2) and Example 3's table for worlds ``{"B0": ..., "B1": ..., "B2": ..., "B3": ...}``.
+
+    Returns DataFrames indexed by world name: ``table1`` (columns ``pi_1*``,
+    ``pi_i*``, ``pi_i^rand``), ``table2`` (``pi_1^rand*`` in place of ``pi_1*``)
+    and ``example3`` (rows B2, B0; columns ``pi_2*``, ``pi_0*``, ``pi_i^rand``),
+    plus ``b2_optimal_in_b0``: whether the extended π₂* is optimal in B0.
+    """
+    ms = {name: realize(w, options, reward) for name, w in worlds.items()}
+    star = {name: extend(optimal_policy(m, gamma, tie_rule=tie_rule, ties=ties), m.environment) for name, m in ms.items()}
+    rand_star = extend(random_optimal_policy(ms["B1"], gamma, ties=ties), ms["B1"].environment)
+    rand = {name: utility(m, random_policy(m.n_states), gamma) for name, m in ms.items()}
+
+    def in_world(policy, name):
+        return utility(ms[name], restrict(policy, ms[name].environment), gamma)
+
+    own = {name: in_world(star[name], name) for name in ms}  # exact V(π_i*), not value iteration's mean
+
+    rows = ["B1", "B2", "B3"]
+    table1 = pd.DataFrame({"pi_1*": [in_world(star["B1"], b) for b in rows], "pi_i*": [own[b] for b in rows],
+                           "pi_i^rand": [rand[b] for b in rows]}, index=rows)
+    table2 = pd.DataFrame({"pi_1^rand*": [in_world(rand_star, b) for b in rows], "pi_i*": [own[b] for b in rows],
+                           "pi_i^rand": [rand[b] for b in rows]}, index=rows)
+    example3 = pd.DataFrame({"pi_2*": [in_world(star["B2"], b) for b in ("B2", "B0")],
+                             "pi_0*": [in_world(star["B0"], b) for b in ("B2", "B0")],
+                             "pi_i^rand": [rand[b] for b in ("B2", "B0")]}, index=["B2", "B0"])
+    v0 = optimal_values(ms["B0"], gamma)[0]
+    b2_in_b0 = evaluate(ms["B0"], restrict(star["B2"], ms["B0"].environment), gamma)
+    return {"table1": table1, "table2": table2, "example3": example3,
+            "b2_optimal_in_b0": bool(np.abs(b2_in_b0 - v0).max() < 1e-8),
+            "b0_optimal_in_b2": bool(np.abs(evaluate(ms["B2"], restrict(star["B0"], ms["B2"].environment), gamma)
+                                            - optimal_values(ms["B2"], gamma)[0]).max() < 1e-8)}
+
+
+# --- Sect. 9.1: how many blocks? -------------------------------------------------------------
+
+def how_many_blocks(max_blocks: int = 10, worlds_per_count: int = 10, runs: int = 30, seed: int = 0,
+                    options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                    ties: str = "exact", gamma: float = GAMMA) -> pd.DataFrame:
+    """Sect. 9.1, repeated over independent runs.
+
+    Each run draws ``worlds_per_count`` random worlds for each number of blocks
+    1..``max_blocks`` (one family of their realizations), and averages the
+    family utility of the random optimal policies of the n-block worlds.
+    Run ``r`` uses the ``r``-th child of ``numpy.random.SeedSequence(seed)``.
+    Columns: ``run``, ``n_blocks``, ``utility``.
+    """
+    rows = []
+    for run, child in enumerate(np.random.SeedSequence(seed).spawn(runs)):
+        rng = np.random.default_rng(child)
+        counts = np.repeat(np.arange(1, max_blocks + 1), worlds_per_count)
+        worlds = [w for n in range(1, max_blocks + 1) for w in random_worlds(n, worlds_per_count, rng)]
+        u, _ = batch.generalization_utilities(worlds, options, reward, gamma, ties)
+        for n in range(1, max_blocks + 1):
+            rows.append({"run": run, "n_blocks": n, "utility": float(u[counts == n].mean())})
+    return pd.DataFrame(rows)
+
+
+# --- Sect. 9.3: symmetry counts ----------------------------------------------------------------
+
+SUBGROUPS = {  # the subgroups of the symmetry of the square, up to conjugacy (see robo.symmetry)
+    "identity only": (0,), "half turn": (0, 2), "one mirror (left-right)": (0, 4),
+    "one diagonal mirror": (0, 7), "rotations": (0, 1, 2, 3), "half turn and both axis mirrors": (0, 2, 4, 6),
+    "half turn and both diagonal mirrors": (0, 2, 5, 7), "all eight symmetries": tuple(range(8)),
+}
+
+
+def symmetry_counts(worlds, options: SimulatorOptions = DEFAULT_OPTIONS) -> pd.DataFrame:
+    """How many classes a family falls into under each subgroup, and how many distinct realizations it has.
+
+    Columns: ``reduction``, ``classes``.
+    """
+    rows = [{"reduction": name, "classes": int(classes(worlds, g).max() + 1)} for name, g in SUBGROUPS.items()]
+    plain, mirrored = distinct_realizations(worlds, options)
+    rows.append({"reduction": "distinct realizations", "classes": plain})
+    rows.append({"reduction": "distinct realizations up to a mirror", "classes": mirrored})
+    return pd.DataFrame(rows)
+
+
+P_TOLERANCE = 1e-9  # realizations whose P differ by less are the same: long-run weights carry rounding noise
+
+
+def distinct_realizations(worlds, options: SimulatorOptions = DEFAULT_OPTIONS) -> tuple[int, int]:
+    """How many distinct realizations (S_E and P) the worlds have, and how many up to a mirror."""
+    realizations = observe(worlds, options)
+    plain, mirrored = {}, {}  # (S_E, support of P) -> the P of the distinct realizations seen with it
+    for w in range(len(worlds)):
+        states, P = realizations.local_states(w), realizations.transitions(w)
+        image = mirror_states(states, options.sensor_range)
+        order = np.argsort(image)
+        mirror = (image[order], P[MIRROR_ACTIONS][:, order][:, :, order])
+        if not _seen(plain, states, P):
+            _add(plain, states, P)
+        if not (_seen(mirrored, states, P) or _seen(mirrored, *mirror)):
+            _add(mirrored, states, P)
+    return sum(map(len, plain.values())), sum(map(len, mirrored.values()))
+
+
+def _seen(seen: dict, states, P) -> bool:
+    return any(np.abs(P - other).max() < P_TOLERANCE for other in seen.get((states.tobytes(), (P > 0).tobytes()), ()))
+
+
+def _add(seen: dict, states, P) -> None:
+    seen.setdefault((states.tobytes(), (P > 0).tobytes()), []).append(P)
+
+
+# --- Sects. 2-3: one world's states and transitions ---------------------------------------------
+
+def states_table(world: World, options: SimulatorOptions = DEFAULT_OPTIONS) -> pd.DataFrame:
+    """S_E of a world: each state's number, its reading and how many poses show it."""
+    R = observe([world], options)
+    shown = R.pose_state[0][R.pose_state[0] >= 0]
+    readings = decode(R.states, options.sensor_range)
+    return pd.DataFrame({"state": R.states, **{name: readings[:, i] for i, name in enumerate(SENSORS)},
+                         "poses": np.bincount(shown, minlength=R.states.size)})
+
+
+def transitions_table(world: World, state: int, options: SimulatorOptions = DEFAULT_OPTIONS,
+                      reward: RewardFunction = DEFAULT_REWARD) -> pd.DataFrame:
+    """Every successor of one state: action, successor reading, P(s'|a,s) and R(s',a,s)."""
+    m = realize(world, options, reward)
+    i = int(m.environment.index([state])[0])
+    if i < 0:
+        raise ValueError(f"state {state} is not in S_E of this world")
+    rows = []
+    for a, name in enumerate(ACTIONS):
+        for j in np.flatnonzero(m.P[a, i] > 0):
+            rows.append({"action": name, "successor": tuple(int(x) for x in decode(m.states[j], options.sensor_range)),
+                         "P": m.P[a, i, j], "R": m.R[a, i, j]})
+    return pd.DataFrame(rows)
+
+
+def most_ambiguous_state(world: World, options: SimulatorOptions = DEFAULT_OPTIONS) -> int:
+    """The state with the most possible successors over all actions (ties: the smallest number)."""
+    m = realize(world, options)
+    spread = (m.P > 0).sum(-1).sum(0)
+    return int(m.states[np.argmax(spread)])
+
+
+# --- Sect. 6: random optimal against deterministic optimal policies ------------------------------
+
+def policy_comparison(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS,
+                      reward: RewardFunction = DEFAULT_REWARD, ties: str = "exact", gamma: float = GAMMA,
+                      tie_rule: str = "first") -> pd.DataFrame:
+    """For every world of the family: V_E of its random optimal and of one deterministic optimal policy.
+
+    Columns: ``world``, ``blocks``, ``n_states``, ``random_optimal``, ``deterministic``,
+    ``optimal_actions`` (mean |A*(s)| over its states).
+    """
+    R = observe(family.worlds, options, reward)
+    m = batch.union(R)
+    mask = batch.optimal_actions(m, gamma, ties=ties)
+    rand = batch.extend(mask / mask.sum(1, keepdims=True), R)
+    det = batch.extend(batch.optimal_policies(m, gamma, tie_rule, ties=ties), R)
+    U = batch.cross_utilities(np.concatenate([rand, det]), R, gamma)
+    W = len(family)
+    return pd.DataFrame({"world": np.arange(W), "blocks": [w.blocks for w in family.worlds], "n_states": R.n_states,
+                         "random_optimal": U[:W].mean(1), "deterministic": U[W:].mean(1),
+                         "optimal_actions": np.add.reduceat(mask.sum(1), R.offsets[:-1]) / R.n_states})
+
+
+def random_policy_utilities(world: World, n_policies: int, seed: int | np.random.Generator,
+                            options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                            gamma: float = GAMMA) -> np.ndarray:
+    """Utilities of ``n_policies`` random stochastic policies (rows drawn from a flat Dirichlet).
+
+    ``seed`` is an integer or a ``numpy.random.Generator`` (used as it is, so it advances).
+    """
+    m = realize(world, options, reward)
+    rng = np.random.default_rng(seed)
+    return np.array([utility(m, rng.dirichlet(np.ones(3), m.n_states), gamma) for _ in range(n_policies)])
+
+
+def family_weighting_variants(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS,
+                              reward: RewardFunction = DEFAULT_REWARD, gamma: float = GAMMA) -> pd.DataFrame:
+    """Best and worst world of a family closed under symmetry, under other readings of "the family".
+
+    Rows: every world counted once (the paper's definition, the default), each
+    rotation class counted once, each symmetry class counted once, and
+    optimal actions compared by value iteration's own Q (``ties="value-iteration"``).
+    Columns: ``variant``, ``utility_max``, ``best_states``, ``utility_min``, ``worst_states``.
+    """
+    worlds = list(family.worlds)
+    rotation = classes(worlds, range(4))
+    _, rep, weight = np.unique(rotation, return_index=True, return_counts=True)
+    R = observe([worlds[i] for i in rep], options, reward)
+    _, trained = np.unique(classes([worlds[i] for i in rep]), return_index=True)
+    sub = R.subset(trained)
+    rows = []
+    for ties in ("exact", "value-iteration"):
+        policies = batch.extend(batch.random_optimal_policies(batch.union(sub), gamma, ties=ties), sub)
+        U = batch.cross_utilities(policies, R, gamma)
+        per_class = np.zeros(rep.size)
+        per_class[trained] = 1.0
+        weightings = {"every world once": weight, "each rotation class once": np.ones(rep.size),
+                      "each symmetry class once": per_class}
+        for name, wt in weightings.items():
+            if ties != "exact" and name != "every world once":
+                continue
+            u = U @ wt / wt.sum()
+            hi, lo = np.argmax(u), np.argmin(u)
+            rows.append({"variant": name + ("" if ties == "exact" else ", ties by value iteration"),
+                         "utility_max": u[hi], "best_states": int(sub.n_states[hi]),
+                         "utility_min": u[lo], "worst_states": int(sub.n_states[lo])})
+    return pd.DataFrame(rows)
+
+
+# --- Whether two settings rank a family identically --------------------------------------------
+
+def fingerprint(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                ties: str = "exact", gamma: float = GAMMA) -> str:
+    """A hash of everything :func:`rank` computes its numbers from: equal hashes rank the family identically.
+
+    That is the realizations it evaluates in, the random optimal policies it
+    trains and γ, so settings that differ only where they coincide (for example
+    two estimates of P that give the same P) share a fingerprint.
+    """
+    p = batch.plan(family.worlds, family.closed_under_symmetry)
+    realizations = _evaluated(family, options, reward)
+    policies = batch.train(realizations.subset(p.trained), gamma, ties)
+    digest = hashlib.sha256(f"{family.name} {float(gamma)!r}".encode())
+    for part in (realizations.offsets, realizations.states, realizations.pose_state, realizations.successor_state,
+                 realizations.weight, realizations.reward, policies):
+        digest.update(np.ascontiguousarray(part).tobytes())
+    return digest.hexdigest()
+
+
+@lru_cache(maxsize=2)  # consecutive calls differ in the tie rule only
+def _evaluated(family: Family, options: SimulatorOptions, reward: RewardFunction):
+    p = batch.plan(family.worlds, family.closed_under_symmetry)
+    return observe([family.worlds[i] for i in p.evaluated], options, reward)

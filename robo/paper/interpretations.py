@@ -1,0 +1,315 @@
+"""Every combination of the paper's open readings, scored against the numbers the text determines.
+
+The text of Sect. 3 leaves seven choices open (see :class:`SimulatorOptions`,
+:class:`RewardFunction` and :func:`robo.formalism.policies.optimal_actions`). The
+literal reading (turn-and-move, bump turns, every free pose, printed
+inequalities) gives 19.750 and -4.960 for the empty world, not the printed
+19.264 and -4.473. :func:`score` sets every combination of the readings
+against each published number that depends on no lost figure (:data:`TARGETS`:
+the empty world, Sect. 9.2, and Sect. 9.3 with its symmetry count) and, for
+the best-scoring combinations, Sect. 9.1's peak (:data:`PEAK`, many random
+runs each). The defaults:
+
+- ``lateral="turn"``: left/right turn 90 degrees and move;
+- ``bump="turn"``: a blocked left/right still turns;
+- ``states="reachable"``: S_E holds the readings the robot can be in after a move;
+- ``inequalities="strict"``: +1 for d < -1, -1 for d > 0;
+- ``precedence="reward"``: +1 wins, as printed;
+- ``estimate``: ``"reachable"`` or ``"all"``. With turn-and-move and turning
+  bumps a pose is unreachable exactly when its back sensor reads 5 and its
+  front does not, so no unreachable pose shares a reading with a reachable
+  one and the two coincide. (So would weighting poses by how many moves lead
+  into them: that count depends only on which neighbours are blocked, which
+  the sensors show.) Weighting by the long-run visits of a random walk is
+  ``"stationary"``.
+- ``ties``: ``"exact"``; exact ties in this blockworld are exact in floating point too.
+
+The book's interpretations chapter shows which combinations reproduce which number.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+from functools import lru_cache
+from itertools import product
+
+import numpy as np
+import pandas as pd
+from threadpoolctl import threadpool_limits
+
+from robo.blockworld.families import parse_family
+from robo.blockworld.readings import BY_NAME, CHOICES, Readings, default
+from robo.blockworld.simulator import SimulatorOptions, World
+from robo.engine import cache
+from robo.formalism.mdp import GAMMA
+from robo.paper.published import Published, join_and, published
+
+READINGS = {name: BY_NAME[name].choices for name in CHOICES}  # the grid's axes, from robo.blockworld.readings
+DEFAULTS = {name: default(name) for name in READINGS}
+LITERAL = {**DEFAULTS, "states": "all", "inequalities": "literal"}  # the text as printed
+SCOPES = ("all", "neighbours", "defaults")
+PEAK_SETUP = ("max_blocks", "worlds_per_count", "runs", "seed")  # the arguments of Sect. 9.1's experiment
+
+# The published numbers scored, by the column of score() that holds ours.
+TARGETS = {
+    "empty_optimal": published("example3_B0_pi0"),
+    "empty_random": published("example3_B0_rand"),
+    "one_block_min": published("utility_min", "one-block"),
+    "one_block_max": published("utility_max", "one-block"),
+    "one_block_n_best": published("n_best"),
+    "one_block_best_states": published("best_states", "one-block"),
+    "one_block_states_min": published("states_min", "one-block"),
+    "one_block_states_max": published("states_max", "one-block"),
+    "two_block_states_min": published("states_min", "two-block"),
+    "two_block_states_max": published("states_max", "two-block"),
+    "two_block_max": published("utility_max", "two-block"),
+    "two_block_min": published("utility_min", "two-block"),
+    "two_block_best_states": published("best_states", "two-block"),
+    "two_block_worst_states": published("worst_states"),
+    "two_block_classes": replace(published("symmetry_classes"), quantity="two-block worlds left using symmetries"),
+    "two_block_realizations": replace(published("symmetry_classes"),
+                                      quantity="distinct two-block realizations up to a mirror"),
+}
+TWO_BLOCK = {"utility_max": "two_block_max", "utility_min": "two_block_min", "best_states": "two_block_best_states",
+             "worst_states": "two_block_worst_states", "states_min": "two_block_states_min",
+             "states_max": "two_block_states_max"}  # the two-block chapter's results -> TARGETS
+PEAK = "peak_blocks"  # Sect. 9.1's peak, costly: scored for the best combinations only
+BY_KEY = {**TARGETS, PEAK: published("peak_blocks")}
+
+
+def combinations():
+    """Every combination of the readings, as dicts, the defaults first."""
+    keys = list(READINGS)
+    values = [sorted(READINGS[k], key=lambda v, k=k: v != DEFAULTS[k]) for k in keys]
+    return [dict(zip(keys, combo)) for combo in product(*values)]
+
+
+def neighbourhood():
+    """The defaults, every combination one change away from them, and the literal reading."""
+    out = [dict(DEFAULTS)]
+    for key, values in READINGS.items():
+        out += [{**DEFAULTS, key: v} for v in values if v != DEFAULTS[key]]
+    return out + [dict(LITERAL)]
+
+
+def readings_in(scope: str) -> list[dict]:
+    """The combinations a scope names: ``all``, ``neighbours`` (:func:`neighbourhood`) or ``defaults`` (and the literal)."""
+    if scope == "all":
+        return combinations()
+    if scope == "neighbours":
+        return neighbourhood()
+    if scope == "defaults":
+        return [dict(DEFAULTS), dict(LITERAL)]
+    raise ValueError(f"unknown scope {scope!r}: use one of {', '.join(SCOPES)}")
+
+
+def settings(reading: dict) -> dict:
+    """The keyword arguments of :mod:`robo.paper.experiments` for one combination (γ aside)."""
+    r = Readings.from_flat(**reading)
+    return {"options": r.options, "reward": r.reward, "ties": r.ties}
+
+
+def measure(reading: dict, gamma: float = GAMMA) -> dict:
+    """Every quantity of :data:`TARGETS` under one combination of readings."""
+    from robo.paper.analysis import best_worlds, extremes
+    from robo.paper.experiments import rank, world_summary
+    s = settings(reading)
+    with threadpool_limits(1):  # many small solves (the long-run weights): BLAS threads only get in each other's way
+        empty = world_summary(World(), **s, gamma=gamma)
+        one = rank(parse_family("one-block"), **s, gamma=gamma)
+        two = extremes(_two_block_rank(reading, gamma))
+        plain, mirrored = _realization_counts(s["options"])
+    best = best_worlds(one)
+    return {"empty_optimal": empty["optimal"], "empty_random": empty["random"],
+            "one_block_min": one.utility.min(), "one_block_max": one.utility.max(),
+            "one_block_n_best": len(best), "one_block_best_states": int(best.n_states.iloc[0]),
+            "one_block_states_min": int(one.n_states.min()), "one_block_states_max": int(one.n_states.max()),
+            **{target: two[key] for key, target in TWO_BLOCK.items()},
+            "two_block_classes": _class_count(), "two_block_realizations": mirrored, "two_block_distinct": plain}
+
+
+_RANKS: dict = {}  # fingerprint -> the two-block ranking, shared by combinations that coincide
+
+
+def _two_block_rank(reading: dict, gamma: float) -> pd.DataFrame:
+    """:func:`robo.paper.experiments.rank` of the two-block family, computed once per distinct fingerprint."""
+    from robo.paper.experiments import fingerprint, rank
+    family, s = parse_family("two-block"), settings(reading)
+    key = fingerprint(family, **s, gamma=gamma)
+    if key not in _RANKS:
+        _RANKS[key] = rank(family, **s, gamma=gamma)
+    return _RANKS[key]
+
+
+@lru_cache(maxsize=64)
+def _realization_counts(options: SimulatorOptions) -> tuple[int, int]:
+    """Distinct two-block realizations, plain and up to a mirror; rotations give identical ones,
+    so one world of each rotation class stands for it."""
+    from robo.blockworld.symmetry import classes
+    from robo.paper.experiments import distinct_realizations
+    worlds = parse_family("two-block").worlds
+    _, first = np.unique(classes(worlds, range(4)), return_index=True)
+    return distinct_realizations([worlds[i] for i in first], options)
+
+
+@lru_cache(maxsize=1)
+def _class_count() -> int:
+    """Classes of two-block worlds under the symmetry of the square (no reading changes it)."""
+    from robo.blockworld.symmetry import classes
+    return int(classes(parse_family("two-block").worlds).max() + 1)
+
+
+def score(readings=None, gamma: float = GAMMA, progress=None, cached: bool = False, peak: dict | None = None
+          ) -> pd.DataFrame:
+    """One row per combination: its readings, every quantity of :data:`TARGETS`, how many match; best first.
+
+    With ``cached``, each combination's quantities go through :mod:`robo.cache`.
+    ``peak`` (the arguments of :func:`robo.paper.experiments.how_many_blocks` named
+    in :data:`PEAK_SETUP`) also scores Sect. 9.1's peak (column ``peak_blocks``)
+    for the combinations with the most matches; other rows hold NaN.
+    """
+    readings = combinations() if readings is None else list(readings)
+    rows = []
+    for reading in (readings if progress is None else progress(readings)):
+        values = cache.cached(measure, reading=reading, gamma=gamma) if cached else measure(reading, gamma)
+        rows.append({**reading, **values, "matches": sum(t.matches(values[key]) for key, t in TARGETS.items())})
+    table = pd.DataFrame(rows)
+    table["default"] = np.all([table[k] == v for k, v in DEFAULTS.items()], axis=0)
+    if peak is not None:
+        table["peak_blocks"] = np.nan
+        for i in np.flatnonzero(table.matches == table.matches.max()):
+            table.loc[i, "peak_blocks"] = _peak(readings[i], gamma, peak, cached)
+    return table.sort_values("matches", ascending=False, kind="stable").reset_index(drop=True)
+
+
+def _peak(reading: dict, gamma: float, setup: dict, cached: bool) -> int:
+    from robo.paper.analysis import mean_peak
+    from robo.paper.experiments import how_many_blocks
+    if set(setup) != set(PEAK_SETUP):
+        raise ValueError(f"peak needs exactly {', '.join(PEAK_SETUP)}, got {', '.join(setup) or 'nothing'}")
+    kwargs = {**setup, **settings(reading), "gamma": gamma}
+    table = cache.cached(how_many_blocks, **kwargs) if cached else how_many_blocks(**kwargs)
+    return mean_peak(table)
+
+
+def row_of(scores: pd.DataFrame, reading: dict) -> pd.Series:
+    """The row of ``scores`` for one combination of readings."""
+    hit = scores[np.all([scores[k] == reading[k] for k in READINGS], axis=0)]
+    if hit.empty:
+        raise ValueError(f"the combination {reading} was not scored")
+    return hit.iloc[0]
+
+
+def scored_row(scores: pd.DataFrame, reading: dict, gamma: float = GAMMA, cached: bool = False) -> pd.Series:
+    """The row of ``scores`` for ``reading``, or, if it was not scored, its row of :func:`score` alone."""
+    try:
+        return row_of(scores, reading)
+    except ValueError:
+        return score([reading], gamma, cached=cached).iloc[0]
+
+
+def reproduced(scores: pd.DataFrame, key: str) -> int:
+    """How many scored combinations reproduce the published number ``key`` (a :data:`TARGETS` or :data:`PEAK` key)."""
+    column = scores[key].dropna() if key in scores else pd.Series([], dtype=float)
+    return as_printed(BY_KEY[key], column)
+
+
+def as_printed(target: Published, values) -> int:
+    """How many of ``values`` equal the published number ``target`` at the printed precision."""
+    return int(sum(target.matches(v) for v in values))
+
+
+def verdict(scores: pd.DataFrame, key: str) -> str:
+    """A sentence, for the scorecard's note: how many combinations reproduce the published number ``key``."""
+    n, n_all, k = int(scores[key].notna().sum()), len(combinations()), reproduced(scores, key)
+    scored = f"the {n} combinations of the simulator's options scored" + ("" if n == n_all else f" (of {n_all})")
+    if k == 0:
+        lead = "no documented reading reproduces it" if n == n_all else f"none of {scored} reproduces it"
+        return f"{lead}; see the interpretations chapter"
+    default = scores[scores.default]
+    by_default = not default.empty and pd.notna(default[key].iloc[0]) and BY_KEY[key].matches(default[key].iloc[0])
+    if by_default:
+        return f"{k} of {scored} reproduce it, the defaults among them; see the interpretations chapter"
+    first = scores[[pd.notna(v) and BY_KEY[key].matches(v) for v in scores[key]]].iloc[0]
+    changes = ", ".join(f"{k}={first[k]}" for k in READINGS if first[k] != DEFAULTS[k])
+    return f"{k} of {scored} reproduce it, not the defaults (for example {changes}); see the interpretations chapter"
+
+
+def missed_elsewhere(scores: pd.DataFrame) -> str:
+    """A sentence: which numbers the defaults miss are reproduced by other combinations, and how those score."""
+    default = scores[scores.default]
+    if default.empty:
+        return "The defaults were not scored."
+    items = []
+    for key, t in TARGETS.items():
+        if t.matches(default[key].iloc[0]):
+            continue
+        hits = scores[[t.matches(v) for v in scores[key]]]
+        if len(hits):
+            items.append(f"the {t.quantity} ({t.section}, {t.value:g}) by {len(hits)} combinations, which match "
+                         f"at most {int(hits.matches.max())} of the {len(TARGETS)} numbers")
+    if not items:
+        return "No combination reproduces a number the defaults miss."
+    return f"Of the numbers the defaults miss, other combinations reproduce {'; '.join(items)}."
+
+
+def misses(row: pd.Series) -> str:
+    """The published numbers one combination (a row of :func:`score`) does not reproduce, as a phrase."""
+    missed = [f"the {t.quantity} ({t.section})" for key, t in TARGETS.items() if not t.matches(row[key])]
+    return join_and(missed) if missed else "none"
+
+
+def per_target(scores: pd.DataFrame) -> pd.DataFrame:
+    """Each published number: the defaults' value and how many of the combinations scoring it reproduce it."""
+    default = scores[scores.default]
+    rows = []
+    for key, t in BY_KEY.items():
+        if key not in scores:
+            continue
+        ours = default[key].iloc[0] if not default.empty else np.nan
+        rows.append({"section": t.section, "quantity": t.quantity, "published": t.value, "defaults": ours,
+                     "scored": int(scores[key].notna().sum()), "reproduced_by": reproduced(scores, key)})
+    return pd.DataFrame(rows)
+
+
+def summary(scores: pd.DataFrame) -> dict:
+    """The numbers and phrases the interpretations chapter glues about ``scores``."""
+    top = scores[scores.matches == scores.matches.max()]
+    rest = scores[scores.matches < scores.matches.max()]
+    varying = [f"`{k}`" for k in READINGS if top[k].nunique() > 1]
+    default = scores[scores.default]
+    if default.empty:
+        where = "The defaults were not scored."
+    elif bool(default.matches.iloc[0] == top.matches.iloc[0]):
+        where = "The defaults are among them."
+    else:
+        where = f"The defaults are not among them: they match {int(default.matches.iloc[0])}."
+    peak = scores["peak_blocks"] if "peak_blocks" in scores else pd.Series([], dtype=float)
+    return {"n_targets": len(TARGETS), "n_combinations": len(scores), "n_all": len(combinations()),
+            "top_matches": int(top.matches.iloc[0]), "n_top": len(top),
+            "top_phrase": "one combination" if len(top) == 1 else
+            f"{len(top)} combinations, " + (f"differing only in {join_and(varying)}" if varying else "all alike"),
+            "defaults_verdict": where, "next_best": int(rest.matches.max()) if len(rest) else 0,
+            "n_perfect": int((scores.matches == len(TARGETS)).sum()), "missed_elsewhere": missed_elsewhere(scores),
+            "peak_scored": int(peak.notna().sum()), "peak_reproduced": reproduced(scores, PEAK)}
+
+
+def one_change(scores: pd.DataFrame) -> pd.DataFrame:
+    """Each single change from the defaults that was scored: the reading, its value and its numbers."""
+    rows = []
+    for key, values in READINGS.items():
+        for value in values:
+            if value == DEFAULTS[key]:
+                continue
+            try:
+                row = row_of(scores, {**DEFAULTS, key: value})
+            except ValueError:
+                continue
+            rows.append({"reading": key, "value": value, "matches": int(row.matches),
+                         **{key: row[key] for key in TARGETS}})
+    return pd.DataFrame(rows, columns=["reading", "value", "matches", *TARGETS])
+
+
+def readings_table() -> pd.DataFrame:
+    """Each open reading: its default and the alternatives."""
+    return pd.DataFrame([{"reading": k, "default": DEFAULTS[k],
+                          "alternatives": ", ".join(v for v in READINGS[k] if v != DEFAULTS[k])} for k in READINGS])

@@ -1,0 +1,50 @@
+"""The layout: imports point down, nothing below the book glue loads it, importing reads no data file."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import robo
+
+PACKAGE = Path(robo.__file__).parent
+MODULES = sorted(".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__")
+                 for p in PACKAGE.rglob("*.py"))
+BELOW_THE_BOOK = [m for m in MODULES if not m.startswith(("robo.book", "robo.cli", "robo.__main__"))]
+
+PROBE = """
+import builtins, io, json, sys
+opened = []
+real_open, real_io_open = builtins.open, io.open
+def spy(file, *args, **kwargs):
+    opened.append(str(file))
+    return real_open(file, *args, **kwargs)
+builtins.open = io.open = spy
+import pathlib
+real_read_text, real_read_bytes = pathlib.Path.read_text, pathlib.Path.read_bytes
+pathlib.Path.read_text = lambda self, *a, **k: (opened.append(str(self)), real_read_text(self, *a, **k))[1]
+pathlib.Path.read_bytes = lambda self, *a, **k: (opened.append(str(self)), real_read_bytes(self, *a, **k))[1]
+import importlib
+importlib.import_module(sys.argv[1])
+print(json.dumps({"book": sorted(m for m in sys.modules if m.startswith("robo.book")),
+                  "data": sorted(f for f in opened if "/robo/data/" in f)}))
+"""
+
+
+def test_the_top_level_holds_only_the_cli_paths_and_the_package():
+    assert sorted(p.name for p in PACKAGE.glob("*.py")) == ["__init__.py", "__main__.py", "cli.py", "paths.py"]
+    assert {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").exists()} == \
+        {"formalism", "blockworld", "engine", "paper", "beyond", "book"}
+
+
+@pytest.mark.parametrize("module", BELOW_THE_BOOK)
+def test_importing_a_module_below_the_book_loads_no_book_glue_and_reads_no_data(module):
+    done = subprocess.run([sys.executable, "-c", PROBE, module], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(PACKAGE.parent)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    found = json.loads(done.stdout.strip().splitlines()[-1])
+    assert found == {"book": [], "data": []}
+
+
