@@ -64,7 +64,8 @@ def main(argv=None) -> int:
     runs.update({name: {k: info[k] for k in ("date", "commit", "quick", "load_average_start", "load_average_end")}
                  | {"seconds": info["seconds"][name]} for name in names})
     checks = {k: v for k, v in {**record, **info}.items() if k.startswith("check-")}
-    machine = {k: v for k, v in info.items() if k not in ("seconds", "benchmarks", "quick") and not k.startswith("check-")
+    machine = {k: v for k, v in info.items()
+               if k not in ("seconds", "benchmarks", "quick") and not k.startswith("check-")
                and not k.startswith("load_average") and k not in ("date", "commit")}
     write_atomic(path, json.dumps({"machine": machine, "runs": runs, **checks}, indent=2) + "\n")
     print(f"\nwrote {', '.join(BENCHMARKS[n][0] + '.csv' for n in names)} and machine.json to {args.out}")

@@ -184,4 +184,5 @@ def run(n_blocks: int = 2, symmetry: bool = True, evaluate_worlds=None) -> dict:
     else:
         utility = u_trained
     return {"times": times, "utility": utility, "n_states": np.array([m[0].size for m in models]),
-            "worlds": worlds, "U": U, "trained": np.array(trained), "pairs": len(trained) * len(cols), "policies": len(trained)}
+            "worlds": worlds, "U": U, "trained": np.array(trained), "pairs": len(trained) * len(cols),
+            "policies": len(trained)}

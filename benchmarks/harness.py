@@ -71,7 +71,8 @@ def run_process(args: list[str]) -> ProcessRun:
     with tempfile.TemporaryDirectory() as tmp:
         stats, out, err = (Path(tmp) / name for name in ("stats.json", "out", "err"))
         with open(out, "w") as o, open(err, "w") as e:
-            subprocess.run([sys.executable, "-c", _LAUNCHER, str(stats)] + args, stdout=o, stderr=e, cwd=ROOT, check=False)
+            subprocess.run([sys.executable, "-c", _LAUNCHER, str(stats)] + args, stdout=o, stderr=e, cwd=ROOT,
+                           check=False)
         result = json.loads(stats.read_text())
         stdout, stderr = out.read_text(), err.read_text()
     if result["code"] != 0:
@@ -94,8 +95,10 @@ def machine_info() -> dict:
         toolbox = version("pymdptoolbox")
     except ImportError:
         toolbox = None
-    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                if line.startswith("model name")), platform.processor()) if Path("/proc/cpuinfo").exists() else platform.processor()
+    cpu = platform.processor()
+    if Path("/proc/cpuinfo").exists():
+        cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                    if line.startswith("model name")), cpu)
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=ROOT).stdout.strip()
     except OSError:

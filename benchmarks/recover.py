@@ -1,4 +1,4 @@
-"""Side-by-side measurements behind the choices of robo.recover (run: python benchmarks/recover.py [--quick]).
+"""Side-by-side measurements behind the choices of robo.paper.recover (run: python benchmarks/recover.py [--quick]).
 
 1. Throughput: candidate layouts scored per second on a world's own two
    numbers, one at a time (plain path) and batched (robo.paper.recover.Objective)

@@ -226,7 +226,8 @@ def value_iteration_table(cfg: Config) -> pd.DataFrame:
     loop_err = max(float(np.abs(res.v - v_star[s]).max()) for res, s in zip(loop.result, segments))
     note = "" if W == len(worlds) else f"extrapolated from {W} of {len(worlds)} worlds"
     rows = [
-        {"implementation": "robo.engine.batch.value_iteration (union of all 2016, one sweep loop)", "seconds": robo.median,
+        {"implementation": "robo.engine.batch.value_iteration (union of all 2016, one sweep loop)",
+         "seconds": robo.median,
          "repeats": robo.repeats, "sweeps_median": float(np.median(sol.iterations)),
          "sweeps_max": int(sol.iterations.max()), "max_error_vs_exact": robo_err,
          "stopping_rule": "per world: sup |v_k - v_k-1| < 1e-6 (the paper's)", "note": ""},

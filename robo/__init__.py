@@ -42,7 +42,8 @@ from robo.formalism.policies import (
     restrict,
 )
 
-__all__ = ["ACTIONS", "GAMMA", "MDP", "SENSORS", "Environment", "Family", "Readings", "parse_family", "Realization", "Realizations",
+__all__ = ["ACTIONS", "GAMMA", "MDP", "SENSORS", "Environment", "Family", "Readings", "Realization", "Realizations",
+           "parse_family",
            "RewardFunction", "SimulatorOptions", "StateActionSpace", "ValueIterationResult", "World", "action_values",
            "cross_utilities", "evaluate", "extend", "family_utility", "generalization_utilities", "generalizes_better",
            "observe", "optimal_actions", "optimal_policy", "random_optimal_policy", "random_policy", "ranking",

@@ -155,7 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="candidate layouts the annealing may evaluate (default 20000)")
     budget.add_argument("--budget-seconds", type=_seconds("time budget"), default=None,
                         help="seconds the annealing may run (not reproducible across machines)")
-    p.add_argument("--output", metavar="PATH", help="write the record there (robo/data/recovered.json is the stored one)")
+    p.add_argument("--output", metavar="PATH",
+                   help="write the record there (robo/data/recovered.json is the stored one)")
     p.add_argument("--json", action="store_true", help="print the record as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser

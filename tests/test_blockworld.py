@@ -190,7 +190,7 @@ def test_draw_shows_walls_blocks_and_robot():
 
 @given(worlds)
 def test_reachable_and_all_estimates_coincide_under_the_default_moves(world):
-    # why the evidence cannot pick between them (see robo.interpretations)
+    # why the evidence cannot pick between them (see robo.paper.interpretations)
     a, b = (realize(world, SimulatorOptions(estimate=e)).P for e in ("reachable", "all"))
     assert np.array_equal(a, b)
 

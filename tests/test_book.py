@@ -111,7 +111,8 @@ def test_a_bad_parameter_inside_papermill_fails_with_a_one_line_message(tmp_path
     import papermill
     with pytest.raises(papermill.PapermillExecutionError) as err:
         papermill.execute_notebook(str(REPO / "notebooks" / "one-block.ipynb"), str(tmp_path / "out.ipynb"),
-                                   parameters={"gamma": 2.0}, kernel_name="python3", progress_bar=False, cwd=str(tmp_path))
+                                   parameters={"gamma": 2.0}, kernel_name="python3", progress_bar=False,
+                                   cwd=str(tmp_path))
     assert err.value.ename == "ValueError" and "gamma must be in [0, 1)" in err.value.evalue
     assert "\n" not in err.value.evalue
 
@@ -130,7 +131,8 @@ def test_scorecard_page_links_the_unrounded_csv_and_counts_its_stand_ins(small_b
     table = pd.read_csv(small_book / "book" / "scorecard.csv")
     results = json.loads((small_book / "book" / "results" / "scorecard.json").read_text())
     held = table[(table.status == "not-reproducible") & table.note.str.contains("in place of")]
-    assert results["n_stand_in"] == len(held) and results["n_not_reproducible"] == (table.status == "not-reproducible").sum()
+    assert results["n_stand_in"] == len(held)
+    assert results["n_not_reproducible"] == (table.status == "not-reproducible").sum()
     assert results["stand_in"].startswith(f"{len(held)} rows rest on")
 
 

@@ -74,7 +74,8 @@ def test_every_page_loads_with_its_figures_and_no_console_errors(html, server, t
             response = page.goto(f"{server}/{page_name}", wait_until="load")
             assert response is not None and response.ok, page_name
             page.wait_for_timeout(300)
-            broken = page.evaluate("[...document.images].filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)")
+            broken = page.evaluate(
+                "[...document.images].filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)")
             assert broken == [], f"{page_name}: images that did not load: {broken}"
             assert problems == [], f"{page_name}: {problems}"
             page.screenshot(path=str(shots / (page_name.replace("/", "_") + ".png")))

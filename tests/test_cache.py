@@ -34,7 +34,8 @@ def test_a_change_of_code_changes_the_key(monkeypatch):
 
 
 def test_families_are_keyed_by_name():
-    assert cache.key(slow_square, {"x": parse_family("random:2:3:1")}) != cache.key(slow_square, {"x": parse_family("random:2:3:2")})
+    one, other = parse_family("random:2:3:1"), parse_family("random:2:3:2")
+    assert cache.key(slow_square, {"x": one}) != cache.key(slow_square, {"x": other})
 
 
 def test_a_hand_made_family_with_a_known_name_has_its_own_key():
@@ -42,7 +43,8 @@ def test_a_hand_made_family_with_a_known_name_has_its_own_key():
     one_block = parse_family("one-block")
     subset = Family("one-block", one_block.worlds[:10])
     assert cache.key(slow_square, {"x": subset}) != cache.key(slow_square, {"x": one_block})
-    assert cache.key(slow_square, {"x": Family("one-block", one_block.worlds)}) == cache.key(slow_square, {"x": one_block})
+    same = Family("one-block", one_block.worlds)
+    assert cache.key(slow_square, {"x": same}) == cache.key(slow_square, {"x": one_block})
 
 
 def test_the_code_hash_covers_code_and_data_but_not_docstrings_comments_or_the_book(tmp_path, monkeypatch):
@@ -58,7 +60,8 @@ def test_the_code_hash_covers_code_and_data_but_not_docstrings_comments_or_the_b
         before = hash_now()
         mdp = package / "formalism" / "mdp.py"
         text = mdp.read_text()
-        mdp.write_text(text.replace('"""Return ``gamma`` as a float', '"""Give ``gamma`` back as a float') + "\n# a comment\n")
+        edited = text.replace('"""Return ``gamma`` as a float', '"""Give ``gamma`` back as a float')
+        mdp.write_text(edited + "\n# a comment\n")
         assert hash_now() == before, "a docstring or a comment keeps the caches"
         (package / "book" / "prose.py").write_text((package / "book" / "prose.py").read_text() + "\nX = 1\n")
         assert hash_now() == before, "the book glue decides no cached number"
@@ -80,7 +83,8 @@ def test_code_digest_ignores_comments_and_docstrings_but_not_code():
     assert cache.code_digest(source) != cache.code_digest('def f(x):\n    return 2 * x\n"""a string"""\n')
 
 
-@pytest.mark.parametrize("damage", [lambda b: b[:len(b) // 2], lambda b: b"garbage" + b[3:]], ids=["truncated", "corrupt"])
+@pytest.mark.parametrize("damage", [lambda b: b[:len(b) // 2], lambda b: b"garbage" + b[3:]],
+                         ids=["truncated", "corrupt"])
 def test_an_unreadable_entry_is_reported_in_one_line_and_recomputed(tmp_path, monkeypatch, caplog, damage):
     monkeypatch.setenv("ROBO_CACHE", str(tmp_path))
     calls.clear()

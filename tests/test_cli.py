@@ -15,7 +15,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def run(*args):
-    return subprocess.run(ROBO + list(args), capture_output=True, text=True, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    return subprocess.run(ROBO + list(args), capture_output=True, text=True,
+                          env={**os.environ, "PYTHONWARNINGS": "ignore"})
 
 
 def one_error_line(p, message):

@@ -120,7 +120,8 @@ def test_summary_per_target_and_misses_read_the_scores():
     facts = summary(table)
     assert facts["top_matches"] == len(TARGETS) == facts["n_targets"] and facts["n_top"] == 2 == facts["n_perfect"]
     assert facts["defaults_verdict"].startswith("The defaults are not among them")
-    assert facts["top_phrase"] == "2 combinations, differing only in `precedence` and `ties`" and facts["next_best"] == len(TARGETS) - 1
+    assert facts["top_phrase"] == "2 combinations, differing only in `precedence` and `ties`"
+    assert facts["next_best"] == len(TARGETS) - 1
     rows = per_target(table).set_index("quantity")
     assert rows.loc[BY_KEY["two_block_max"].quantity, "reproduced_by"] == 2
     assert misses(table.iloc[0]) == f"the {BY_KEY['two_block_max'].quantity} (9.3)" and misses(table.iloc[1]) == "none"

@@ -247,7 +247,8 @@ def test_example2_verdict_says_above_below_or_agrees():
                           "random_optimal": [18.0, 14.0, 3.05], "optimal": [18.0, 18.0, 19.0],
                           "own_learned": [17.9, 17.5, 18.9]})
     v = example2_verdict(table, seeds=5)
-    assert "in B2 its mean 15.000 ± 0.124 is above" in v["sentence"] and "in B3 its mean 3.000 ± 0.124 agrees" in v["sentence"]
+    assert "in B2 its mean 15.000 ± 0.124 is above" in v["sentence"]
+    assert "in B3 its mean 3.000 ± 0.124 agrees" in v["sentence"]
     assert v["share_B2"] == pytest.approx(15 / 18) and v["own_gap"] == pytest.approx(0.5)
     assert "is below" in example2_verdict(table.assign(random_optimal=[18.0, 16.0, 4.0]), seeds=5)["sentence"]
 

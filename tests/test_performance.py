@@ -1,4 +1,4 @@
-"""Reading and drawing the benchmark results (robo.performance)."""
+"""Reading and drawing the benchmark results (robo.book.performance)."""
 import json
 
 import matplotlib
@@ -92,7 +92,8 @@ def test_bench_run_and_method_verdict():
     assert bench_run(machine) == {"date": "2026-12-13", "commit": "abcdef1, abcdef9"}
     assert bench_run({}) == {"date": "unknown", "commit": "unknown"}
     ev = pd.DataFrame({"pairs": [10, 10, 10, 99], "method": [
-        "plain loop", "robo.engine.batch.cross_utilities(method='low-rank')", "robo.engine.batch.cross_utilities(method='dense')",
+        "plain loop", "robo.engine.batch.cross_utilities(method='low-rank')",
+        "robo.engine.batch.cross_utilities(method='dense')",
         "robo.engine.batch.cross_utilities(method='dense')"], "speedup_vs_loop": [1.0, 5.0, 0.5, 50.0]})
     assert method_verdict({"evaluation": ev}) == ("The low-rank method, the fastest of them here, is the default. "
                                                   "Slower than the plain loop: dense.")

@@ -192,7 +192,8 @@ def test_a_feature_constant_within_each_family_is_not_tested_pooled_but_is_over_
     scores = all_scores(table, common="c", top=4)
     assert np.isnan(score(scores, "n_blocks", "pooled")) and np.isnan(score(scores, "n_blocks", "pooled", "top_k_hit"))
     assert not np.isnan(score(scores, "n_states", "pooled"))
-    assert score(scores, "n_blocks", common_scope("c")) == pytest.approx(np.sqrt(3 / 4) * 40 / np.sqrt(40 ** 2 - 1), abs=1e-9)
+    expected = np.sqrt(3 / 4) * 40 / np.sqrt(40 ** 2 - 1)
+    assert score(scores, "n_blocks", common_scope("c")) == pytest.approx(expected, abs=1e-9)
     # over the common family the reference coverage is the coverage of that family
     assert score(scores, "coverage", common_scope("c")) == pytest.approx(
         evaluate_predictors(table.assign(coverage=table.common_coverage), table.common_utility)

@@ -45,7 +45,8 @@ def test_each_number_knows_its_printed_precision():
 def test_matches_rounds_both_to_the_printed_decimals():
     p = published("utility_max", "one-block")
     assert p.matches(14.8734) and p.matches(14.87349) and not p.matches(14.8736) and not p.matches(14.872)
-    assert published("best_states", "one-block").matches(100.4) and not published("best_states", "one-block").matches(99)
+    states = published("best_states", "one-block")
+    assert states.matches(100.4) and not states.matches(99)
     assert list(p.matches(np.array([14.873, 14.874]))) == [True, False]
     assert p.residual(14.875) == pytest.approx(2.0) and p.printed == "14.873"
 
@@ -62,4 +63,5 @@ def test_agreement_names_what_is_as_printed_and_what_is_not():
     assert agreement({"example3_B0_pi0": 19.2642, "example3_B0_rand": -4.4733}) == \
         "as printed: the π0* in B0 (empty world) (19.264) and the V(π0_rand) in B0 (empty world) (-4.473)"
     mixed = agreement({"states_min": 51.2, "utility_max": 11.1956}, "two-block")
-    assert mixed == "as printed: the fewest states (51); not as printed: the utility of the best world (11.195; ours 11.196)"
+    assert mixed == ("as printed: the fewest states (51); "
+                     "not as printed: the utility of the best world (11.195; ours 11.196)")

@@ -163,5 +163,7 @@ def test_statuses_and_drawings_say_what_each_world_is(stored):
 def test_search_summary_adds_up_the_annealing(stored):
     out = search_summary(stored)
     worlds = stored.record["worlds"].values()
-    assert out["anneal_evaluations"] == sum(w["search"]["anneal"]["evaluations"] for w in worlds if "anneal" in w["search"])
-    assert out["max_blocks"] == stored.record["settings"]["max_blocks"] and out["total_seconds"] == stored.record["seconds"]
+    annealed = [w["search"]["anneal"]["evaluations"] for w in worlds if "anneal" in w["search"]]
+    assert out["anneal_evaluations"] == sum(annealed)
+    assert out["max_blocks"] == stored.record["settings"]["max_blocks"]
+    assert out["total_seconds"] == stored.record["seconds"]

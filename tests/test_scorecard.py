@@ -42,7 +42,8 @@ def test_a_missing_result_is_an_error_naming_chapter_and_key():
 
 
 def test_a_number_on_a_lost_world_not_reconstructed_is_not_reproducible_with_its_stand_in_in_the_note():
-    r = results(extension={"B1_reconstructed": False, "notes": {"table1_B2_pi1": "with the world used in place of B1: 15.242"}})
+    notes = {"table1_B2_pi1": "with the world used in place of B1: 15.242"}
+    r = results(extension={"B1_reconstructed": False, "notes": notes})
     del r["extension"]["table1_B1_rand"]  # no value at all: still not an error, the world is lost
     rows = scorecard(r)
     note = by_key(rows).loc[("extension", "table1_B2_pi1"), "note"]

@@ -1,7 +1,7 @@
 r"""Learning from experience: tabular Q-learning in one world, judged the paper's way.
 
 The paper computes its policies from the model. Here a robot learns from the
-transitions it experiences instead (:mod:`robo.sampling`, the same sampler as
+transitions it experiences instead (:mod:`robo.blockworld.sampling`, the same sampler as
 the Gymnasium env ``robo/Blockworld-v0``), and its greedy policy is then
 treated exactly like a random optimal policy: extended to the state action
 space (Sect. 5), evaluated exactly in its own world (Sect. 4) and over a
@@ -116,7 +116,7 @@ class QLearningSettings:
         learning curve, spaced geometrically from step ``min(100, steps)`` to
         ``steps`` (plus step 0, the random policy).
     dynamics
-        ``"realization"`` or ``"pose"`` (:mod:`robo.sampling`).
+        ``"realization"`` or ``"pose"`` (:mod:`robo.blockworld.sampling`).
     """
 
     steps: int = 200_000
@@ -594,7 +594,8 @@ def run_parameters(run: Mapping = CHAPTER) -> dict:
 
 
 def full_command(run: Mapping = FULL) -> str:
-    """The command line that runs the ``learning`` chapter as ``study(**run)``: the parameters that differ from CHAPTER."""
+    """The command line that runs the ``learning`` chapter as ``study(**run)``: the parameters that differ from
+    CHAPTER."""
     default = run_parameters(CHAPTER)
     changed = [f"-p {k} {v}" for k, v in run_parameters(run).items() if v != default[k]]
     return " ".join(["robo reproduce --only learning", *changed])

@@ -514,7 +514,8 @@ def state_count_verdict(row, top_hit: float, chance: float, top=0.1) -> str:
 
 
 def by_blocks(table: pd.DataFrame, utility: str = "common_utility") -> pd.DataFrame:
-    """Per number of blocks: ``worlds``, and the ``mean`` and ``best`` of ``utility`` (default over the common family)."""
+    """Per number of blocks: ``worlds``, and the ``mean`` and ``best`` of ``utility`` (default: over the common
+    family)."""
     return table.groupby("n_blocks")[utility].agg(worlds="size", mean="mean", best="max").reset_index()
 
 

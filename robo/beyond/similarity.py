@@ -4,7 +4,7 @@ Sect. 10 suggests that choosing "similar actions for similar unknown states"
 could improve on extending a policy at random (Sect. 5). This module repeats
 Example 2 (with Example 4's random optimal policy) and the one- and
 two-block experiments of Sects. 9.2-9.3 with an extension rule of
-:mod:`robo.extension` (default ``similar``: the average row of the nearest
+:mod:`robo.blockworld.extension` (default ``similar``: the average row of the nearest
 known states in L1 distance over the four sensor values) beside the paper's
 uniform rule, and summarizes where it helps and where it hurts.
 

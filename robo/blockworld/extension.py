@@ -175,7 +175,7 @@ def extend_family(policy: np.ndarray, realizations, extension: Extension | str =
     """Every member's policy, extended by the rule (or rule name): union policy ``(N, A)`` -> ``(W, |S|, A)``.
 
     ``policy`` holds one row per global state of ``realizations`` (a
-    :class:`robo.blockworld.realization.Realizations`), as :mod:`robo.batch` computes them.
+    :class:`robo.blockworld.realization.Realizations`), as :mod:`robo.engine.batch` computes them.
     """
     extension = as_extension(extension)
     space = realizations.space

@@ -19,13 +19,13 @@ registers the id whenever gymnasium is installed::
   (``max_episode_steps=`` overrides), when the neglected discounted tail is
   below ``gamma**200 / (1 - gamma) < 1e-3`` for the paper's gamma.
 
-The dynamics come from :mod:`robo.sampling`, built from the same pose-level
+The dynamics come from :mod:`robo.blockworld.sampling`, built from the same pose-level
 arrays as :func:`robo.blockworld.realization.observe`. With ``dynamics="realization"``
 (default) the observed process is exactly the realization's MDP, so the
 frequencies of observed transitions converge to P(s'|a, s) whatever the
 policy; ``dynamics="pose"`` keeps the true pose, the physical robot, whose
 transitions lie in P's support but whose frequencies follow its own visits.
-See :mod:`robo.sampling` for why both are offered.
+See :mod:`robo.blockworld.sampling` for why both are offered.
 """
 from __future__ import annotations
 
@@ -61,7 +61,7 @@ class BlockworldEnv(gymnasium.Env):
         The simulator's readings and the reinforcement function, as for
         :func:`robo.blockworld.realization.realize`.
     dynamics
-        ``"realization"`` (default) or ``"pose"``, see :mod:`robo.sampling`.
+        ``"realization"`` (default) or ``"pose"``, see :mod:`robo.blockworld.sampling`.
     render_mode
         ``None`` or ``"ansi"`` (the world as text, the robot as an arrow).
     """
@@ -122,7 +122,8 @@ class BlockworldEnv(gymnasium.Env):
 def register() -> None:
     """Register ``robo/Blockworld-v0`` with gymnasium (once)."""
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="robo.blockworld.gym_env:BlockworldEnv", max_episode_steps=EPISODE_STEPS)
+        gymnasium.register(id=ENV_ID, entry_point="robo.blockworld.gym_env:BlockworldEnv",
+                           max_episode_steps=EPISODE_STEPS)
 
 
 __all__ = ["BlockworldEnv", "DYNAMICS", "ENV_ID", "EPISODE_STEPS", "register"]

@@ -111,7 +111,8 @@ class Sampler:
         successor = (self.successor + N_POSES * np.arange(n_worlds)[:, None, None]).ravel()
         lo, hi = self.first[:-1], self.first[1:]
         below = np.where(lo > 0, self.cumulative[np.maximum(lo - 1, 0)], 0.0)
-        return self.state.ravel(), successor, self.realizations.reward.ravel(), below, self.cumulative[hi - 1] - below, hi - 1
+        return (self.state.ravel(), successor, self.realizations.reward.ravel(), below,
+                self.cumulative[hi - 1] - below, hi - 1)
 
     def move(self, where, action, u) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`step` on flat poses ``where = world * 256 + pose``: returns new flat poses and rewards."""

@@ -11,7 +11,7 @@ reads ``range + 1 - d`` for the nearest obstacle at distance ``d <= range`` and
 
 The three actions are forward, left and right. Where the paper is ambiguous,
 :class:`SimulatorOptions` names each reading; its defaults are the readings
-that reproduce the paper's printed numbers (see ``robo.interpretations``).
+that reproduce the paper's printed numbers (see ``robo.paper.interpretations``).
 
 Every function here is vectorized over a stack of worlds given as an
 occupancy array ``blocks[w, row, col]`` (bool, shape ``(W, 8, 8)``).
@@ -77,7 +77,7 @@ class SimulatorOptions:
     combination that does: the others that score as well differ from them
     only in readings that give identical numbers here (``estimate="all"``,
     which coincides with ``"reachable"`` under the other defaults, and the
-    tie test); :mod:`robo.interpretations` scores every combination.
+    tie test); :mod:`robo.paper.interpretations` scores every combination.
     """
 
     lateral: str = "turn"

@@ -122,5 +122,6 @@ class Chapter:
         """Write ``book/results/<stem>.json``: every glued result and the parameters."""
         self._note_stand_ins()
         path = paths.results(self.stem)
-        paths.write_atomic(path, json.dumps({**self.results, "parameters": _plain(self.params)}, indent=1, sort_keys=True))
+        record = {**self.results, "parameters": _plain(self.params)}
+        paths.write_atomic(path, json.dumps(record, indent=1, sort_keys=True))
         return path

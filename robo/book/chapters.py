@@ -217,12 +217,14 @@ CHAPTERS = (
     )),
     ChapterSpec("extension", "The state action space and extension (Sect. 5, Examples 2-3)",
                 SETTINGS + _pick("b1", "b2", "b3") + (TIE_RULE,)),
-    ChapterSpec("optimal-actions", "Random optimal policies (Sect. 6, Example 4)", SETTINGS + _pick("b1", "b2", "b3") + (
+    ChapterSpec("optimal-actions", "Random optimal policies (Sect. 6, Example 4)",
+                SETTINGS + _pick("b1", "b2", "b3") + (
         Parameter("comparison_family", "one-block", _family, f"family to compare the policies over ({FAMILY_HELP})"),
         TIE_RULE,
     )),
     ChapterSpec("how-many-blocks", "How many blocks? (Sect. 9.1)", SETTINGS + BLOCKS_RUNS + (
-        Parameter("peak_window", 1, _integer(0), "a run peaking this many blocks from the paper's peak counts as near it"),
+        Parameter("peak_window", 1, _integer(0),
+                  "a run peaking this many blocks from the paper's peak counts as near it"),
     )),
     ChapterSpec("one-block", "One-block environments (Sect. 9.2)", SETTINGS),
     ChapterSpec("two-block", "Two-block environments (Sect. 9.3)", SETTINGS + (SCOPE,)),

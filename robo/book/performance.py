@@ -34,7 +34,7 @@ def median_deviations(family) -> float:
     """The median k over the (policy, world) pairs of ``family``'s experiment: the size of the low-rank systems.
 
     k is the number of a world's states where a trained policy's row differs
-    from the world's reference row (see :mod:`robo.batch`).
+    from the world's reference row (see :mod:`robo.engine.batch`).
     """
     import numpy as np
 
@@ -80,7 +80,7 @@ def two_block_numbers(tables: dict) -> dict:
 def value_iteration_numbers(tables: dict) -> dict:
     """Benchmark 3: robo's value iteration against pymdptoolbox, with its stopping rule and at robo's sweeps."""
     vi = tables["value_iteration"]
-    own = _row(vi, "implementation", "robo.batch")
+    own = _row(vi, "implementation", "robo.engine.batch")
     theirs = _row(vi, "implementation", "pymdptoolbox ValueIteration, per world (construct")
     same = _row(vi, "implementation", "pymdptoolbox ValueIteration, per world, run")
     return {"vi_s": float(own.seconds), "vi_sweeps": float(own.sweeps_median), "pmdp_s": float(theirs.seconds),
@@ -108,7 +108,8 @@ def evaluation_numbers(tables: dict) -> dict:
 
 
 def method_verdict(tables: dict) -> str:
-    """Which exact evaluation method of benchmark 4 is fastest on the smallest pair set, and which are slower than the loop."""
+    """Which exact evaluation method of benchmark 4 is fastest on the smallest pair set, and which are slower than
+    the loop."""
     ev = tables["evaluation"]
     small = ev[(ev.pairs == ev.pairs.min()) & ev.method.str.startswith("robo.engine.batch.cross_utilities")]
     name = small.method.str.extract(r"method='([^']+)'")[0]
@@ -122,7 +123,7 @@ def method_verdict(tables: dict) -> str:
     return text
 
 
-# --- The goals the fast path was built to meet ------------------------------------------------------------------------------
+# --- The goals the fast path was built to meet ---------------------------------------------------------
 
 @dataclass(frozen=True)
 class Goal:

@@ -65,7 +65,8 @@ def draw_world(world: World, ax=None, pose: int | None = None, sensors: bool = F
                 d = (heading + turn) % N_HEADINGS
                 sr, sc = DIRECTIONS[d]
                 reach = sensor_range + 1 - value if value else sensor_range
-                ax.plot([c + 1 + 0.45 * sc, c + 1 + (reach - 0.5) * sc], [r + 1 + 0.45 * sr, r + 1 + (reach - 0.5) * sr],
+                ax.plot([c + 1 + 0.45 * sc, c + 1 + (reach - 0.5) * sc],
+                        [r + 1 + 0.45 * sr, r + 1 + (reach - 0.5) * sr],
                         color="#e67e22", lw=1.5, ls="--")
                 ax.text(c + 1 + 0.7 * sc + 0.25 * sr, r + 1 + 0.7 * sr - 0.25 * sc, f"{name[0]}={value}",
                         fontsize=7, color="#7f3b08", ha="center", va="center")
@@ -345,7 +346,8 @@ def scaling(table: pd.DataFrame, ax=None):
 
 
 def recovered_worlds(worlds: dict | None = None, recovered=None):
-    """The lost worlds side by side, each titled with what it is (:func:`robo.paper.recovered.kind`). Returns the Figure.
+    """The lost worlds side by side, each titled with what it is (:func:`robo.paper.recovered.kind`).
+    Returns the Figure.
 
     ``worlds`` maps names of :data:`WORLDS` to worlds (others, such as B0, are
     skipped); by default the stored ones.

@@ -71,7 +71,8 @@ def one_block_phrases(table: pd.DataFrame, check: dict) -> dict:
     orbits = int(np.unique(classes([World(b) for b in best.blocks])).size)
     most = table.n_states.max()
     return {"best_orbits": "the orbit of one cell" if orbits == 1 else f"{orbits} orbits of cells",
-            "most_states_verdict": "make the best world" if (best.n_states == most).any() else "do not make the best world",
+            "most_states_verdict": ("make the best world" if (best.n_states == most).any()
+                                    else "do not make the best world"),
             "values_verdict": "one per class" if check["n_values"] == check["n_classes"]
             else f"against {check['n_classes']} classes"}
 
@@ -81,4 +82,5 @@ def subgroup_verdict(counts: pd.DataFrame, published: int) -> str:
     hits = [name for name in SUBGROUPS if int(counts.set_index("reduction").classes[name]) == int(published)]
     if not hits:
         return f"no subgroup of it gives {published}"
-    return f"the subgroup{'s' if len(hits) > 1 else ''} {', '.join(hits)} give{'' if len(hits) > 1 else 's'} {published}"
+    many = len(hits) > 1
+    return f"the subgroup{'s' if many else ''} {', '.join(hits)} give{'' if many else 's'} {published}"

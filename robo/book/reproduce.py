@@ -93,7 +93,8 @@ def provenance_cell(nb, commit: str, versions: dict):
     spec = chapter_spec(Path(meta.get("input_path", "x")).stem)
     values = {**spec.defaults, **params}
     lines = ["## Provenance", "",
-             f"Executed by papermill {meta.get('version', '?')} on {meta.get('start_time', '?')[:19].replace('T', ' ')} UTC, "
+             f"Executed by papermill {meta.get('version', '?')} on "
+             f"{meta.get('start_time', '?')[:19].replace('T', ' ')} UTC, "
              f"in {meta.get('duration', 0):.1f} s, from git commit `{commit}`.", "",
              "| parameter | value | |", "|---|---|---|"]
     lines += [f"| `{k}` | `{v!r}` | {'set' if k in params else 'default'} |" for k, v in values.items()]

@@ -1,4 +1,4 @@
-"""The formalism of :mod:`robo.mdp` and :mod:`robo.policies`, batched over a family.
+"""The formalism of :mod:`robo.formalism.mdp` and :mod:`robo.formalism.policies`, batched over a family.
 
 A family's realizations are solved as one MDP, their disjoint union, whose
 transition matrix is block diagonal and very sparse (one entry per pose and
@@ -6,7 +6,7 @@ action). Global state ``g`` belongs to world ``offsets``-block ``w``. Shapes:
 ``P`` is ``(A * N, N)`` sparse with row ``a * N + g`` for action ``a`` in
 state ``g``; ``r`` is ``(A, N)``; a policy on the union is ``(N, A)``.
 
-:mod:`robo.generalization` holds the plain one-at-a-time versions; the tests
+:mod:`robo.formalism.generalization` holds the plain one-at-a-time versions; the tests
 check that both agree.
 """
 from __future__ import annotations
@@ -305,7 +305,8 @@ class _PoseModel:
         self.succ = R.successor_state[w, p] - lo  # (poses, A)
         n_actions, n_poses = self.succ.shape[1], p.size
         indptr = (starts[None, :-1] + n_poses * np.arange(n_actions)[:, None]).ravel()
-        self.P = sp.csr_matrix((np.tile(self.wt, n_actions), self.succ.T.ravel(), np.append(indptr, n_actions * n_poses)),
+        data = (np.tile(self.wt, n_actions), self.succ.T.ravel(), np.append(indptr, n_actions * n_poses))
+        self.P = sp.csr_matrix(data,
                                shape=(n_actions * self.n, self.n))  # rows a * n + s; duplicates add up
         self.r = np.stack([np.bincount(self.src, weights=self.wt * R.reward[w, p, a], minlength=self.n)
                            for a in range(n_actions)])
@@ -575,7 +576,7 @@ def train(realizations: Realizations, gamma: float = GAMMA, ties: str = "exact",
     """The extended random optimal policy of each realization, shape ``(W, |S|, A)``.
 
     ``extension`` is the rule for states a world never showed (default the
-    paper's uniform rule; see :mod:`robo.extension`).
+    paper's uniform rule; see :mod:`robo.blockworld.extension`).
     """
     return extend_family(random_optimal_policies(union(realizations), gamma, ties=ties), realizations, extension)
 
@@ -601,7 +602,7 @@ def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOption
     with the realization, so the symmetry shortcut holds for both);
     ``use_symmetry=False`` shares nothing: every world is observed and solved,
     and every policy evaluated in every world (same numbers, far slower).
-    :mod:`robo.distributed` runs the same work in resumable chunks. Returns
+    :mod:`robo.engine.distributed` runs the same work in resumable chunks. Returns
     ``(utility, n_states)``, each of shape ``(len(worlds),)``.
     """
     worlds = list(worlds)

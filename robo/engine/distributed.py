@@ -267,7 +267,7 @@ def _manifest_matches(run_dir: Path, manifest: dict) -> bool:
 def _open_run(run_dir: Path, manifest: dict, policies) -> tuple[np.ndarray, np.ndarray]:
     """Check or write ``run.json`` and ``policies.npz``; the policies as ``(rows, ids)``."""
     if not _manifest_matches(run_dir, manifest):
-        paths.write_atomic(run_dir / "run.json", lambda f: f.write(json.dumps(manifest, indent=1, sort_keys=True).encode()))
+        paths.write_atomic(run_dir / "run.json", json.dumps(manifest, indent=1, sort_keys=True))
     (run_dir / "chunks").mkdir(exist_ok=True)
     stored = run_dir / "policies.npz"
     if stored.exists():

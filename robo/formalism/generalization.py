@@ -7,7 +7,7 @@ for the state action space,
 :math:`V_{\mathbf{E}}(\pi_i^{rand*}) > V_{\mathbf{E}}(\pi_j^{rand*})`.
 
 These are the plain reference versions, one MDP and one pair at a time;
-:mod:`robo.batch` computes the same in batches.
+:mod:`robo.engine.batch` computes the same in batches.
 """
 from __future__ import annotations
 

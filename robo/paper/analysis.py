@@ -165,11 +165,12 @@ def symmetry_check(family: Family, table: pd.DataFrame, options: SimulatorOption
 
     ``n_values``: distinct utilities at ``decimals`` places; ``n_classes``: classes of the
     family's worlds under the symmetry of the square; ``symmetry_error``: the largest
-    difference from computing every world on its own (:mod:`robo.generalization`).
+    difference from computing every world on its own (:mod:`robo.formalism.generalization`).
     """
     own = generalization_utilities(observe(family.worlds, options, reward), gamma, ties=ties)
     by_world = table.sort_values("world").utility.to_numpy()
-    return {"n_values": int(table.utility.round(decimals).nunique()), "n_classes": int(classes(family.worlds).max() + 1),
+    return {"n_values": int(table.utility.round(decimals).nunique()),
+            "n_classes": int(classes(family.worlds).max() + 1),
             "symmetry_error": float(np.abs(own - by_world).max())}
 
 

@@ -2,8 +2,8 @@
 
 Each takes the simulator options, the reward function, the tie rule and γ
 explicitly, and returns values or a tidy DataFrame.
-What the chapters glue from these results is in :mod:`robo.summaries`, and the recorded
-full three-block run in :mod:`robo.three_block`.
+What the chapters glue from these results is in :mod:`robo.paper.analysis`, and the recorded
+full three-block run in :mod:`robo.paper.three_block`.
 """
 from __future__ import annotations
 
@@ -114,7 +114,8 @@ def best_by_blocks(family: Family, table: pd.DataFrame, sources: Sequence[str] =
     """
     rows = best_over(family, sources, (), options, reward, ties, gamma, engine)
     top = table.iloc[0]
-    rows.append({"source": family.name, "blocks": top.blocks, "n_states": int(top.n_states), "utility": float(top.utility)})
+    rows.append({"source": family.name, "blocks": top.blocks, "n_states": int(top.n_states),
+                 "utility": float(top.utility)})
     return by_blocks(rows)
 
 
@@ -152,7 +153,8 @@ def example_tables(worlds: dict, options: SimulatorOptions = DEFAULT_OPTIONS, re
     plus ``b2_optimal_in_b0``: whether the extended π₂* is optimal in B0.
     """
     ms = {name: realize(w, options, reward) for name, w in worlds.items()}
-    star = {name: extend(optimal_policy(m, gamma, tie_rule=tie_rule, ties=ties), m.environment) for name, m in ms.items()}
+    star = {name: extend(optimal_policy(m, gamma, tie_rule=tie_rule, ties=ties), m.environment)
+            for name, m in ms.items()}
     rand_star = extend(random_optimal_policy(ms["B1"], gamma, ties=ties), ms["B1"].environment)
     rand = {name: utility(m, random_policy(m.n_states), gamma) for name, m in ms.items()}
 
@@ -203,7 +205,7 @@ def how_many_blocks(max_blocks: int = 10, worlds_per_count: int = 10, runs: int 
 
 # --- Sect. 9.3: symmetry counts ----------------------------------------------------------------
 
-SUBGROUPS = {  # the subgroups of the symmetry of the square, up to conjugacy (see robo.symmetry)
+SUBGROUPS = {  # the subgroups of the symmetry of the square, up to conjugacy (see robo.blockworld.symmetry)
     "identity only": (0,), "half turn": (0, 2), "one mirror (left-right)": (0, 4),
     "one diagonal mirror": (0, 7), "rotations": (0, 1, 2, 3), "half turn and both axis mirrors": (0, 2, 4, 6),
     "half turn and both diagonal mirrors": (0, 2, 5, 7), "all eight symmetries": tuple(range(8)),

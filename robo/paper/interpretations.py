@@ -92,7 +92,8 @@ def neighbourhood():
 
 
 def readings_in(scope: str) -> list[dict]:
-    """The combinations a scope names: ``all``, ``neighbours`` (:func:`neighbourhood`) or ``defaults`` (and the literal)."""
+    """The combinations a scope names: ``all``, ``neighbours`` (:func:`neighbourhood`) or ``defaults`` (and the
+    literal)."""
     if scope == "all":
         return combinations()
     if scope == "neighbours":
@@ -162,7 +163,7 @@ def score(readings=None, gamma: float = GAMMA, progress=None, cached: bool = Fal
           ) -> pd.DataFrame:
     """One row per combination: its readings, every quantity of :data:`TARGETS`, how many match; best first.
 
-    With ``cached``, each combination's quantities go through :mod:`robo.cache`.
+    With ``cached``, each combination's quantities go through :mod:`robo.engine.cache`.
     ``peak`` (the arguments of :func:`robo.paper.experiments.how_many_blocks` named
     in :data:`PEAK_SETUP`) also scores Sect. 9.1's peak (column ``peak_blocks``)
     for the combinations with the most matches; other rows hold NaN.

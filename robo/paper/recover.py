@@ -40,7 +40,7 @@ tie-free Table (2) numbers, which guide the chains far better than two
 numbers alone.
 
 The worlds found are *consistent reconstructions*, not necessarily the
-original figures. :mod:`robo.recovered` holds the stored ones
+original figures. :mod:`robo.paper.recovered` holds the stored ones
 (``robo/data/recovered.json``) and how the book presents them.
 """
 from __future__ import annotations
@@ -70,7 +70,7 @@ from robo.paper.published import Published, published
 FIGURES = ("fig2", "fig3", "all")
 WORLDS = ("fig2", "B1", "B2", "B3")  # the lost worlds; B0 is the empty world
 METHODS = ("exhaustive", "anneal")
-MIRROR = 4  # the symmetry element of a left-right mirror (robo.symmetry)
+MIRROR = 4  # the symmetry element of a left-right mirror (robo.blockworld.symmetry)
 
 
 # --- The printed numbers ------------------------------------------------------------------------
@@ -346,7 +346,8 @@ class Objective:
         return own_targets(self.world) + extra
 
     def __call__(self, worlds: Sequence[World], threshold=None) -> tuple[np.ndarray, np.ndarray, dict]:
-        """``(distance, complete, values)`` for each world; ``values`` maps target keys to arrays (NaN if not computed)."""
+        """``(distance, complete, values)`` for each world; ``values`` maps target keys to arrays (NaN if not
+        computed)."""
         s = self.settings
         R = observe(list(worlds), s.options, s.reward)
         return self.scored(R, random_utilities(batch.union(R), s.gamma, exact=False), threshold)
@@ -529,7 +530,8 @@ def anneal(objective: Objective, seed: int | np.random.Generator = 0, budget_eva
                           else _random_layout(rng, min_blocks, max_blocks) for _ in range(n_chains)]
                 current[:] = np.inf
             T = t_start * (t_end / t_start) ** phase
-            proposals = chains if np.isinf(current).all() else [_propose(c, rng, min_blocks, max_blocks) for c in chains]
+            proposals = (chains if np.isinf(current).all()
+                         else [_propose(c, rng, min_blocks, max_blocks) for c in chains])
             threshold = current - T * np.log(rng.random(n_chains))  # accept if distance < threshold
             keys = [canonical(p) for p in proposals]
             dist = np.array([cache.get(k, np.nan) for k in keys])

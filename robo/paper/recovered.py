@@ -1,6 +1,6 @@
 """The stored reconstructions of the lost figures (``robo/data/recovered.json``) and how the book presents them.
 
-:func:`load` returns the worlds :mod:`robo.recover`'s search found and
+:func:`load` returns the worlds :mod:`robo.paper.recover`'s search found and
 stored, and :func:`examples_table` the published numbers of Examples 1-4
 beside the ones they reproduce; the rest are the tables, figures and
 sentences the chapters show of the worlds, the search and the tie rule.
@@ -405,7 +405,8 @@ def cross_table(examples: pd.DataFrame, samples: dict, without: str = "B1") -> p
         row = {"key": key, "number": target_label(target.key),
                "published": published, "reproduced": ex.loc[key, "reproduced"], "matches": bool(ex.loc[key, "matches"])}
         if scores is not None:
-            row.update(tie_min=scores.min(), tie_max=scores.max(), tie_share=float(np.mean(published_number(key).matches(scores))))
+            row.update(tie_min=scores.min(), tie_max=scores.max(),
+                       tie_share=float(np.mean(published_number(key).matches(scores))))
         rows.append(row)
     return pd.DataFrame(rows)
 
