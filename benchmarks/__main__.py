@@ -77,13 +77,12 @@ def _plot(table, out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from robo.book.performance import plot_scaling
-    ax = plot_scaling(table)
+    from robo.book.plots import scaling
+    ax = scaling(table)
     ax.set_title("robo rank: seconds per stage")
     for ext in ("png", "svg"):
-        tmp = out / f".scaling.tmp.{ext}"
-        ax.figure.savefig(tmp, dpi=150, bbox_inches="tight", metadata={"Date": None} if ext == "svg" else None)
-        os.replace(tmp, out / f"scaling.{ext}")
+        write_atomic(out / f"scaling.{ext}", lambda f, ext=ext: ax.figure.savefig(
+            f, format=ext, dpi=150, bbox_inches="tight", metadata={"Date": None} if ext == "svg" else None))
     plt.close(ax.figure)
 
 

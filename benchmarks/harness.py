@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from robo.paths import write_atomic
+
 RESULTS = Path(__file__).resolve().parent / "results"
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -109,15 +111,6 @@ def machine_info() -> dict:
             "blas": [{k: d.get(k) for k in ("internal_api", "version", "num_threads", "architecture")}
                      for d in threadpool_info()],
             "load_average_start": os.getloadavg()}
-
-
-def write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 def save_table(name: str, table: pd.DataFrame, directory: Path = RESULTS) -> Path:

@@ -7,6 +7,7 @@ directory stands in for it. Every expensive result is cached under one root,
 """
 from __future__ import annotations
 
+import errno
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -90,21 +91,32 @@ def benchmark_results() -> Path:
 def write_atomic(path: Path | str, content: bytes | str | Callable[[IO[bytes]], None]) -> Path:
     """Write ``content`` (bytes, text, or a function writing to a binary file) to ``path``, atomically.
 
-    It goes to a temporary file beside ``path``, flushed to disk, then renamed over it: a reader, or a
-    process killed mid-write, never sees half a file. The folder is created if missing.
+    It goes to a temporary file, flushed to disk, then renamed over ``path``: a reader, or a process killed
+    mid-write, never sees half a file. The temporary file lies beside ``path``, except for the book's files:
+    those are staged in ``_build/.tmp``, so that the book never holds one (unless ``_build`` is on another
+    file system). The folder is created if missing.
     """
-    path = Path(path)
+    path = Path(path).absolute()
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            if callable(content):
-                content(f)
-            else:
-                f.write(content.encode() if isinstance(content, str) else content)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    folders = [path.parent]
+    if path.is_relative_to(book().absolute()):
+        folders.insert(0, build() / ".tmp")
+    for folder in folders:
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f".{path.name}.{os.getpid()}.tmp"
+        try:
+            with open(tmp, "wb") as f:
+                if callable(content):
+                    content(f)
+                else:
+                    f.write(content.encode() if isinstance(content, str) else content)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+            return path
+        except OSError as e:
+            if e.errno != errno.EXDEV or folder == path.parent:
+                raise
+        finally:
+            tmp.unlink(missing_ok=True)
     return path

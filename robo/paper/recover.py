@@ -58,6 +58,7 @@ import pandas as pd
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from robo import paths
 from robo.blockworld.realization import Realization, observe, realize
 from robo.blockworld.rewards import RewardFunction
 from robo.blockworld.simulator import N_CELLS, SIZE, SimulatorOptions, World
@@ -783,18 +784,8 @@ def check_output(path) -> None:
 
 
 def save(record: dict, path) -> None:
-    """Write the record as JSON atomically (temp file, then rename)."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".recovered-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(record, f, indent=1, default=_plain)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    """Write the record as JSON, atomically (:func:`robo.paths.write_atomic`)."""
+    paths.write_atomic(path, json.dumps(record, indent=1, default=_plain) + "\n")
 
 
 def _plain(x):
