@@ -21,6 +21,7 @@ parts:
       - file: book/predictors
       - file: book/extension-by-similarity
       - file: book/learning
+      - file: book/several-environments
       - file: book/performance
   - caption: Using robo
     chapters:

@@ -137,6 +137,19 @@ def build_parser() -> argparse.ArgumentParser:
                      "settings under $ROBO_CACHE or ~/.cache/robo/runs)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
+    p = sub.add_parser("train", help="train one policy on every world of a family; its utility there, over a test "
+                       "family, and the ceiling")
+    p.add_argument("--on", type=_family, required=True, metavar="FAMILY", help=f"the training worlds: {FAMILY_HELP}")
+    p.add_argument("--method", default="several", metavar="METHOD",
+                   help="several (policy improvement for several environments, the default), gradient (exact "
+                        "gradient ascent) or best-single (the best training world's random optimal policy)")
+    p.add_argument("--test", type=_family, metavar="FAMILY", help="the family to evaluate over (default: the "
+                   "training family)")
+    p.add_argument("--restarts", type=_natural("restarts", 0), default=2,
+                   help="gradient: random starts besides the uniform policy (default 2)")
+    p.add_argument("--seed", type=_natural("seed", 0), default=0, help="gradient: seed of the starts (default 0)")
+    _common(p)
+
     p = sub.add_parser("reproduce", help="execute the chapters with papermill, then build the book")
     p.add_argument("--only", action="append", metavar="STEM", help="execute only this chapter (repeatable)")
     p.add_argument("-p", "--parameter", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
@@ -242,6 +255,24 @@ def cmd_rank(args) -> dict:
     return out, "\n".join(lines)
 
 
+def cmd_train(args) -> dict:
+    from robo.beyond.several_experiments import METHODS, train_and_test
+    from robo.formalism.mdp import check_choice
+    check_choice("--method", args.method, METHODS)
+    settings = _settings(args)
+    test = args.test or args.on
+    u = train_and_test(args.on, args.method, test, **settings, restarts=args.restarts, seed=args.seed)
+    out = {"on": args.on.name, "n_train": len(args.on), "method": args.method, "test": test.name,
+           "n_test": len(test), "gamma": args.gamma, **u}
+    if args.method == "gradient":
+        out.update(restarts=args.restarts, seed=args.seed)
+    text = (f"{args.method} policy trained on {args.on.name} ({len(args.on)} worlds)\n"
+            f"train: V_E over {args.on.name} = {u['train_utility']:.3f}\n"
+            f"test: V_E over {test.name} ({len(test)} worlds) = {u['test_utility']:.3f}\n"
+            f"ceiling over {test.name} = {u['ceiling']:.3f}")
+    return out, text
+
+
 def cmd_reproduce(args):
     from robo.book.reproduce import ChapterFailed, plan, reproduce
     overrides = dict(args.parameter)
@@ -283,8 +314,8 @@ def cmd_recover(args) -> dict:
     return record, "\n".join(lines)
 
 
-COMMANDS = {"world": cmd_world, "generalize": cmd_generalize, "rank": cmd_rank, "reproduce": cmd_reproduce,
-            "recover": cmd_recover}
+COMMANDS = {"world": cmd_world, "generalize": cmd_generalize, "rank": cmd_rank, "train": cmd_train,
+            "reproduce": cmd_reproduce, "recover": cmd_recover}
 
 
 def main(argv=None) -> int:

@@ -20,7 +20,8 @@ REPO = Path(__file__).resolve().parents[1]
 # Small parameters, so that every chapter executes in seconds (`make test`); `make book` uses the defaults.
 SMALL = {"runs": "2", "max_blocks": "3", "worlds_per_count": "3", "scope": "defaults",
          "steps": "3000", "seeds": "2", "rank_seeds": "2", "tie_samples": "50",
-         "family": "random:3:30:0", "three_block_sample": "30"}
+         "family": "random:3:30:0", "three_block_sample": "30", "max_train_worlds": "4", "draws": "2",
+         "restarts": "0", "resamples": "200", "selection_size": "2", "curve_family": "random:2:40:0"}
 
 
 def reproduce_in(root: Path, *args: str, env_extra=None) -> subprocess.CompletedProcess:

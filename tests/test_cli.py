@@ -126,6 +126,13 @@ def test_rank_in_resumable_chunks_prints_the_same_json(tmp_path):
     (["rank", "--family", "one-block", "--workers", "0"], "must be a positive integer"),
     (["rank", "--family", "one-block", "--chunk-worlds", "-2"], "must be a positive integer"),
     (["rank", "--family", "one-block", "--chunk-worlds", "many"], "must be a positive integer"),
+    (["train"], "required: --on"),
+    (["train", "--on", "five-block"], "unknown family"),
+    (["train", "--on", "one-block", "--method", "averaging"], "--method must be one of several, gradient, best-single"),
+    (["train", "--on", "one-block", "--test", "random:2:0:1"], "malformed family"),
+    (["train", "--on", "one-block", "--restarts", "-1"], "restarts must be an integer >= 0"),
+    (["train", "--on", "one-block", "--seed", "x"], "seed must be an integer >= 0"),
+    (["train", "--on", "one-block", "--gamma", "1"], "gamma must be in [0, 1)"),
 ])
 def test_bad_input_gets_one_line_and_status_2(args, message):
     one_error_line(run(*args), message)
@@ -224,3 +231,50 @@ def test_the_installed_robo_console_script(tmp_path):
     assert out["n_states"] == 56 and round(out["utility"]["random"], 3) == -4.473
     one_error_line(subprocess.run([str(SCRIPT), "world", "8,8"], cwd=tmp_path, env=env, capture_output=True,
                                   text=True), "outside the interior")
+
+
+def test_train_json_prints_the_train_and_test_utilities_and_the_ceiling():
+    from robo.beyond import several
+    from robo.beyond import several_experiments as sx
+    out = json.loads(run("train", "--on", "random:1:5:0", "--test", "random:2:6:1", "--json").stdout)
+    assert set(out) == {"on", "n_train", "method", "test", "n_test", "gamma", "train_utility", "test_utility",
+                        "ceiling"}
+    assert out["on"] == "random:1:5:0" and out["test"] == "random:2:6:1" and out["method"] == "several"
+    assert out["n_train"] == 5 and out["n_test"] == 6
+    expected = sx.train_and_test("random:1:5:0", "several", "random:2:6:1")
+    assert out == {**out, **expected}
+    from robo.blockworld.families import parse_family
+    test = parse_family("random:2:6:1").worlds
+    assert out["ceiling"] == pytest.approx(several.optimal_utilities(test).mean(), abs=1e-12)
+    assert out["test_utility"] <= out["ceiling"]
+
+
+def test_train_defaults_to_testing_on_the_training_family_and_takes_the_readings():
+    out = json.loads(run("train", "--on", "random:1:4:0", "--method", "best-single", "--gamma", "0.9",
+                         "--json").stdout)
+    assert out["test"] == out["on"] and out["gamma"] == 0.9
+    assert out["train_utility"] == out["test_utility"] <= out["ceiling"]
+    other = json.loads(run("train", "--on", "random:1:4:0", "--method", "best-single", "--lateral", "sidestep",
+                           "--json").stdout)
+    assert other["ceiling"] != out["ceiling"]
+
+
+def test_train_by_gradient_echoes_its_restarts_and_is_reproducible():
+    args = ("train", "--on", "random:1:3:0", "--method", "gradient", "--restarts", "1", "--seed", "4", "--json")
+    a, b = json.loads(run(*args).stdout), json.loads(run(*args).stdout)
+    assert a == b and a["restarts"] == 1 and a["seed"] == 4
+
+
+def test_train_text_names_the_method_and_the_families():
+    p = run("train", "--on", "random:1:3:0", "--test", "random:2:3:0")
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    assert lines[0] == "several policy trained on random:1:3:0 (3 worlds)"
+    assert lines[1].startswith("train: V_E over random:1:3:0 = ") and lines[2].startswith("test: V_E over random:2:3:0")
+    assert lines[3].startswith("ceiling over random:2:3:0 = ")
+
+
+def test_train_help_names_every_method():
+    from robo.beyond.several_experiments import METHODS
+    help_text = " ".join(run("train", "--help").stdout.split())
+    assert all(m in help_text for m in METHODS)

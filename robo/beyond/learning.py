@@ -242,13 +242,18 @@ def _greedy_utilities(q, visits, world_of, models, gamma) -> np.ndarray:
     return out
 
 
-def _learn(S: Sampler, world_of: np.ndarray, seeds: Sequence[int], settings: QLearningSettings, gamma: float):
+def _learn(S: Sampler, world_of: np.ndarray, seeds: Sequence[int], settings: QLearningSettings, gamma: float,
+           among: tuple[np.ndarray, np.ndarray] | None = None):
     """Run one learner per entry of ``world_of`` (a world of ``S``) with its seed, side by side.
 
     Per step each learner uses six uniforms: whether to explore, three
     keys for the action (the action of largest key among the greedy actions,
     or among all when exploring: a uniform choice), one for the dynamics and
     one for a restart.
+
+    With ``among = (worlds, counts)`` (as :meth:`Sampler.reset_among` takes them) learner l starts each
+    episode in a world drawn among its ``counts[l]`` worlds, by the restart's uniform, and no learning
+    curve is measured (``curve`` is empty).
     """
     L, A = world_of.size, S.n_actions
     n_space = S.realizations.space.n_states
@@ -261,14 +266,16 @@ def _learn(S: Sampler, world_of: np.ndarray, seeds: Sequence[int], settings: QLe
     epsilon = settings.epsilon(np.arange(settings.steps))
     rate = settings.learning_rate(np.arange(settings.steps + 1))
     checkpoints = settings.checkpoint_steps
+    if among is not None:
+        checkpoints = checkpoints[:0]
     curve = np.empty((checkpoints.size, L))
-    models = {w: S.realizations[w] for w in np.unique(world_of)}
+    models = {w: S.realizations[w] for w in np.unique(world_of)} if among is None else {}
 
     def evaluate():
         return _greedy_utilities(q.reshape(L, n_space, A), visits.reshape(L, n_space, A), world_of, models, gamma)
 
     c = 0
-    if checkpoints[0] == 0:
+    if checkpoints.size and checkpoints[0] == 0:
         curve[0], c = evaluate(), 1
     where = np.zeros(L, np.int64)
     for t in range(settings.steps):
@@ -277,7 +284,11 @@ def _learn(S: Sampler, world_of: np.ndarray, seeds: Sequence[int], settings: QLe
             U = np.stack([rng.random((CHUNK, 6)) for rng in rngs], 1)  # (CHUNK, L, 6)
         u = U[k]
         if t % settings.episode_steps == 0:
-            where = world_of * N_POSES + S.reset(world_of, u[:, 5])
+            if among is None:
+                where = world_of * N_POSES + S.reset(world_of, u[:, 5])
+            else:
+                episode_world, pose = S.reset_among(*among, u[:, 5])
+                where = episode_world * N_POSES + pose
         row = base + code[where]
         qs = q[row]  # (L, A)
         greedy = (qs == qs.max(1, keepdims=True)) & (u[:, :1] >= epsilon[t])
@@ -313,6 +324,34 @@ def learn_pairs(pairs: Sequence[tuple[World, int]], settings: QLearningSettings 
     q, visits, steps, curve = _learn(S, world_of, seeds, settings, gamma)
     return [QLearningResult(world, seed, settings, gamma, q[i], visits[i], steps, curve[:, i])
             for i, (world, seed) in enumerate(pairs)]
+
+
+def learn_among(world_sets: Sequence[Sequence[World]], seeds: Sequence[int],
+                settings: QLearningSettings = QLearningSettings(), options: SimulatorOptions = SimulatorOptions(),
+                reward: RewardFunction = RewardFunction(), gamma: float = GAMMA, tolerance: float = 0.0) -> np.ndarray:
+    """Q-learning in several worlds at once, as Procgen trains: learner i draws one of ``world_sets[i]`` for each
+    episode (uniformly, :meth:`robo.blockworld.sampling.Sampler.reset_among`, as the Gymnasium env with
+    ``worlds=`` does), with seed ``seeds[i]``; all learners run side by side.
+
+    Returns the extended greedy policies (within ``tolerance``, :func:`greedy_policy`), ``(L, |S|, A)``.
+    With one world per set, learner i is :func:`q_learning` in that world with that seed.
+    """
+    if isinstance(world_sets, (str, bytes)) or any(isinstance(ws, (World, str, bytes)) for ws in world_sets):
+        raise ValueError("world_sets must be a list of lists of World, one list per learner")
+    sets = [_check_worlds(ws) for ws in world_sets]
+    seeds = _check_seeds(seeds)
+    if not sets or len(sets) != len(seeds):
+        raise ValueError(f"give one seed per set of worlds: {len(sets)} sets, {len(seeds)} seeds")
+    gamma, settings = check_gamma(gamma), _check_settings(settings)
+    worlds = tuple(dict.fromkeys(w for ws in sets for w in ws))
+    index = {w: i for i, w in enumerate(worlds)}
+    counts = np.array([len(ws) for ws in sets])
+    choices = np.zeros((len(sets), counts.max()), np.int64)
+    for i, ws in enumerate(sets):
+        choices[i, :len(ws)] = [index[w] for w in ws]
+    S = sampler(observe(worlds, options, reward), settings.dynamics)
+    q, visits, _, _ = _learn(S, choices[:, 0], seeds, settings, gamma, among=(choices, counts))
+    return greedy_policy(q, visits, tolerance)
 
 
 def learn(worlds: Sequence[World], seeds: Sequence[int], settings: QLearningSettings = QLearningSettings(),

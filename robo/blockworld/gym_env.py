@@ -14,6 +14,10 @@ registers the id whenever gymnasium is installed::
 - Reward: R(s', a, s) of the given :class:`robo.blockworld.rewards.RewardFunction`.
 - ``reset(seed=...)`` places the robot at a pose drawn uniformly from the
   realization's start poses with the env's own ``np_random``.
+- ``worlds=[...]`` (instead of ``world``) makes a family of training worlds, as Procgen trains on a set of
+  levels: each ``reset`` first draws one of them uniformly (``info["world"]`` is its index), from the same
+  uniform as the start pose (:meth:`robo.blockworld.sampling.Sampler.reset_among`, which the Q-learners of
+  :func:`robo.beyond.learning.learn_among` use too).
 - Episodes never terminate (the blockworld has no terminal state); ``make``
   truncates them after :data:`robo.blockworld.sampling.EPISODE_STEPS` = 200 steps
   (``max_episode_steps=`` overrides), when the neglected discounted tail is
@@ -57,6 +61,8 @@ class BlockworldEnv(gymnasium.Env):
 
     world
         A :class:`robo.blockworld.simulator.World` or its cell list ``[(row, col), ...]``.
+    worlds
+        Several worlds (each as ``world``), one drawn for each episode; ``world`` is then the current one.
     options, reward
         The simulator's readings and the reinforcement function, as for
         :func:`robo.blockworld.realization.realize`.
@@ -70,33 +76,47 @@ class BlockworldEnv(gymnasium.Env):
 
     def __init__(self, world=(), options: SimulatorOptions = SimulatorOptions(),
                  reward: RewardFunction = RewardFunction(), dynamics: str = "realization",
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, worlds=None):
         if not isinstance(options, SimulatorOptions):
             raise ValueError(f"options must be a SimulatorOptions, got {options!r}")
         if not isinstance(reward, RewardFunction):
             raise ValueError(f"reward must be a RewardFunction, got {reward!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
-        self.world = _world(world)
+        if worlds is None:
+            self.worlds = (_world(world),)
+        elif isinstance(worlds, (str, bytes)) or not isinstance(worlds, Iterable) or world != ():
+            raise ValueError(f"worlds must be a list of worlds, given instead of world, got {worlds!r}")
+        else:
+            self.worlds = tuple(_world(w) for w in worlds)
+            if not self.worlds:
+                raise ValueError("worlds must hold at least one world")
+        self.world, self._w = self.worlds[0], 0
         self.options, self.reward_function = options, reward
         self.dynamics = check_dynamics(dynamics)
         self.render_mode = render_mode
-        self.realization = observe([self.world], options, reward)
+        self.realization = observe(self.worlds, options, reward)
         self.sampler = sampler(self.realization, dynamics)
         base = options.sensor_range + 1
         self.observation_space = spaces.MultiDiscrete(np.full(len(SENSORS), base, np.int64))
         self.action_space = spaces.Discrete(len(ACTIONS))
         self.pose: int | None = None
-        shown = self.sampler.state[0]  # global state of each pose, -1 where the robot never is
-        self._codes = np.where(shown >= 0, self.realization.states[shown], -1).tolist()
-        self._readings = decode(np.maximum(self._codes, 0), options.sensor_range).astype(np.int64)
+        shown = self.sampler.state  # global state of each world's poses, -1 where the robot never is
+        codes = np.where(shown >= 0, self.realization.states[shown], -1)
+        self._codes = codes.tolist()
+        self._readings = decode(np.maximum(codes, 0), options.sensor_range).astype(np.int64)
 
     def _observe(self) -> tuple[np.ndarray, dict]:
-        return self._readings[self.pose].copy(), {"state": self._codes[self.pose], "pose": self.pose}
+        w = self._w
+        return self._readings[w, self.pose].copy(), {"state": self._codes[w][self.pose], "pose": self.pose,
+                                                     "world": w}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.pose = int(self.sampler.reset(0, self.np_random.random()))
+        n = len(self.worlds)
+        world, pose = self.sampler.reset_among(np.arange(n)[None], np.array([n]), np.array([self.np_random.random()]))
+        self._w, self.pose = int(world[0]), int(pose[0])
+        self.world = self.worlds[self._w]
         return self._observe()
 
     def step(self, action):
@@ -109,7 +129,7 @@ class BlockworldEnv(gymnasium.Env):
         if isinstance(action, bool) or not 0 <= a < len(ACTIONS):
             raise ValueError(f"action must be 0 (forward), 1 (left) or 2 (right), got {action!r}")
         u = self.np_random.random() if self.dynamics == "realization" else 0.0
-        self.pose, reward = self.sampler.step_one(0, self.pose, a, u)
+        self.pose, reward = self.sampler.step_one(self._w, self.pose, a, u)
         obs, info = self._observe()
         return obs, float(reward), False, False, info
 

@@ -51,6 +51,18 @@ def check_dynamics(dynamics: str) -> str:
     return check_choice("dynamics", dynamics, DYNAMICS)
 
 
+def split(u, n) -> tuple[np.ndarray, np.ndarray]:
+    """A uniform ``u`` in [0, 1) as an index ``k``, uniform in 0..n-1, and ``rest = u * n - k``, uniform in [0, 1).
+
+    Given k, the rest is again uniform (up to the last bits), so one uniform makes both choices; with
+    ``n = 1`` the rest is ``u`` itself.
+    """
+    n = np.asarray(n)
+    scaled = np.asarray(u) * n
+    k = np.minimum(np.floor(scaled).astype(np.int64), n - 1)
+    return k, scaled - k
+
+
 @dataclass(frozen=True, eq=False)
 class Sampler:
     """The dynamics of a family's realizations, pose by pose, ready to sample.
@@ -86,6 +98,17 @@ class Sampler:
         """A start pose in each ``world``, chosen by uniforms ``u``."""
         lo, hi = self.start_offsets[world], self.start_offsets[np.asarray(world) + 1]
         return self.starts[np.minimum(lo + (np.asarray(u) * (hi - lo)).astype(np.int64), hi - 1)]
+
+    def reset_among(self, worlds, counts, u) -> tuple[np.ndarray, np.ndarray]:
+        """A world drawn uniformly among the first ``counts[l]`` of ``worlds[l]`` and a start pose in it, per row.
+
+        ``worlds`` ``(L, K)`` holds world indices (rows padded past their count), ``counts`` ``(L,)``; both
+        choices come from the one uniform ``u`` (:func:`split`), so with one world this is :meth:`reset`.
+        Returns ``(world, pose)``.
+        """
+        k, rest = split(u, counts)
+        world = np.asarray(worlds)[np.arange(k.size), k]
+        return world, self.reset(world, rest)
 
     def draw(self, state, u) -> np.ndarray:
         """Poses ``w * 256 + pose`` showing global ``state``, chosen with the estimate's weights."""

@@ -11,6 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from robo.beyond.several import STEPS
+from robo.beyond.several_experiments import CURVE_METHODS
 from robo.blockworld.families import FAMILY_HELP, parse_family
 from robo.blockworld.readings import BY_NAME, FIELDS, default
 from robo.blockworld.simulator import HEADINGS, N_HEADINGS, SIZE, World, format_cells
@@ -82,6 +84,15 @@ def _cells(value):
         raise ValueError(f"must be cells written 'ROW,COL ROW,COL ...' (0..{SIZE - 1}), got {value!r}")
     World.parse(value.split())
     return value
+
+
+def _names(allowed):
+    def convert(value):
+        names = value.split(",") if isinstance(value, str) else []
+        if not names or any(n not in allowed for n in names) or len(set(names)) != len(names):
+            raise ValueError(f"must be distinct names of {', '.join(allowed)}, separated by commas, got {value!r}")
+        return value
+    return convert
 
 
 def _scheduler(value):
@@ -252,6 +263,23 @@ CHAPTERS = (
         Parameter("checkpoints", 20, _integer(1), "exact evaluations along each learning curve"),
         Parameter("fraction", 0.95, _positive_fraction, "share of V(pi*) a learner must reach (steps to reach)"),
         Parameter("band", 0.95, _positive_fraction, "confidence level of the learning curves' band"),
+    )),
+    ChapterSpec("several-environments", "Learning in several environments at once (beyond the paper)", SETTINGS + (
+        Parameter("three_block_sample", 200, _integer(1), "random three-block worlds in the sample family"),
+        Parameter("seed", 0, _integer(0), "seed of the sample, the gradient's restarts, the draws and the bootstrap"),
+        Parameter("restarts", 2, _integer(0), "random starts of gradient ascent besides the uniform policy"),
+        Parameter("step", "natural", _choice(STEPS), "how gradient ascent steps: natural gradient or plain"),
+        Parameter("curve_family", "two-block", _family, f"the family of the train-test curve ({FAMILY_HELP})"),
+        Parameter("max_train_worlds", 64, _integer(1), "the largest training set of the curve (m = 1, 2, 4, ...)"),
+        Parameter("draws", 5, _integer(2), "independent draws of the training sets per m"),
+        Parameter("curve_methods", "several,best-single,q-learning", _names(CURVE_METHODS),
+                  "the methods on the curve, separated by commas"),
+        Parameter("steps", 20_000, _integer(1), "environment steps per Q-learner, whatever m"),
+        Parameter("resamples", 2000, _integer(1), "bootstrap resamples of each interval"),
+        Parameter("band", 0.95, _positive_fraction, "confidence level of the intervals"),
+        Parameter("selection_family", "one-block", _family,
+                  f"the family training sets are chosen from ({FAMILY_HELP})"),
+        Parameter("selection_size", 8, _integer(1), "the largest training set chosen"),
     )),
     ChapterSpec("predictors", "Predicting a good training world (beyond the paper)", SETTINGS + (
         Parameter("three_block_sample", 200, _integer(10), "random three-block worlds in the sample family"),

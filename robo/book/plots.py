@@ -359,3 +359,101 @@ def recovered_worlds(worlds: dict | None = None, recovered=None):
     for ax, n in zip(panels[0], names):
         draw_world(worlds[n], ax, title=f"{world_label(n)} ({kind(n, worlds[n], recovered)})")
     return fig
+
+
+# --- Learning in several environments at once ---------------------------------------------------------
+
+def several_comparison(table: pd.DataFrame, methods=None, ax=None):
+    """The utility of each method over each family (:func:`robo.beyond.several_experiments.one_family`'s table),
+    one row of markers per family; the random policy is left out unless ``methods`` names it."""
+    require_columns(table, {"method", "family", "utility"})
+    methods = [m for m in dict.fromkeys(table.method) if m != "random"] if methods is None else list(methods)
+    families = list(dict.fromkeys(table.family))
+    ax = axes(ax, (7, 0.8 * len(families) + 1.6))
+    u = table.set_index(["family", "method"]).utility
+    markers = "D*os^vxP"
+    for i, method in enumerate(methods):
+        ax.scatter([u[f, method] for f in families], range(len(families)), marker=markers[i % len(markers)],
+                   s=55, label=method, zorder=3)
+    ax.set_yticks(range(len(families)), families)
+    ax.invert_yaxis()
+    ax.set_xlabel("utility over the family, $V_{\\mathbf{E}}(\\pi)$")
+    ax.grid(True, axis="x", alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
+    return ax
+
+
+def _bands(ax, rows: pd.DataFrame, label: str, **style):
+    rows = rows.sort_values("m")
+    (line,) = ax.plot(rows.m, rows["mean"], marker="o", ms=3, label=label, **style)
+    ax.fill_between(rows.m, rows.low, rows.high, color=line.get_color(), alpha=0.2, lw=0)
+    return line
+
+
+def _by_m(ax, ylabel: str):
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("training worlds m")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return ax
+
+
+def train_test(intervals: pd.DataFrame, method: str, ax=None):
+    """Train utility, test utility and utility outside the training set against m for one method, each the
+    mean over draws with its bootstrap interval (:func:`robo.beyond.several_experiments.curve_intervals`)."""
+    require_columns(intervals, {"method", "m", "quantity", "mean", "low", "high"})
+    ax = axes(ax, (5, 3.6))
+    rows = intervals[intervals.method == method]
+    labels = {"train": "train", "test": "test (whole family)", "outside": "outside the training set"}
+    for quantity, label in labels.items():
+        _bands(ax, rows[rows.quantity == quantity], label)
+    ax.set_title(method, fontsize=9)
+    return _by_m(ax, "utility")
+
+
+def methods_by_m(intervals: pd.DataFrame, quantity: str = "test", ax=None):
+    """One quantity of :func:`robo.beyond.several_experiments.curve_intervals` against m, one line per method;
+    the ceiling dashed."""
+    require_columns(intervals, {"method", "m", "quantity", "mean", "low", "high"})
+    ax = axes(ax, (5, 3.6))
+    rows = intervals[intervals.quantity == quantity]
+    for method in dict.fromkeys(rows.method):
+        style = {"color": "0.3", "ls": "--"} if method == "ceiling" else {}
+        _bands(ax, rows[rows.method == method], method, **style)
+    return _by_m(ax, {"gap": "train − test"}.get(quantity, f"{quantity} utility"))
+
+
+def selection_curves(table: pd.DataFrame, band: float = BAND, ax=None):
+    """Family utility against the size of the training set for each rule of choosing it
+    (:func:`robo.beyond.several_experiments.choose_training_set`); random draws as their mean and ``band``
+    confidence band (Student t)."""
+    require_columns(table, {"rule", "m", "draw", "utility"})
+    ax = axes(ax, (5, 3.6))
+    for rule, rows in table.groupby("rule", sort=False):
+        if rows.draw.nunique() > 1:
+            mean, low, high = confidence_band(rows.groupby("m").utility, band)
+            (line,) = ax.plot(mean.index, mean, marker="o", ms=3, label=f"{rule} (mean of {rows.draw.nunique()})")
+            ax.fill_between(mean.index, low, high, color=line.get_color(), alpha=0.2, lw=0)
+        else:
+            ax.plot(rows.m, rows.utility, marker="o", ms=3, label=rule)
+    ax.set_xlabel("training worlds m")
+    ax.set_ylabel("utility over the family")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    return ax
+
+
+def ascent_histories(table: pd.DataFrame, ax=None):
+    """The objective after each accepted step of gradient ascent, one line per step rule
+    (:func:`robo.beyond.several_experiments.step_comparison`), from its first step on."""
+    require_columns(table, {"step", "iteration", "utility"})
+    ax = axes(ax, (5, 3.4))
+    for step, rows in table[table.iteration > 0].groupby("step", sort=False):
+        ax.plot(rows.iteration, rows.utility, marker=".", label=step)
+    ax.set_xscale("log")
+    ax.set_xlabel("accepted steps")
+    ax.set_ylabel("utility over the training worlds")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, title="step")
+    return ax

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from robo.blockworld.simulator import World
+from robo.blockworld.simulator import World, format_cells
 from robo.blockworld.symmetry import classes
 from robo.formalism.mdp import GAMMA
 from robo.paper.analysis import best_worlds
@@ -84,3 +84,98 @@ def subgroup_verdict(counts: pd.DataFrame, published: int) -> str:
         return f"no subgroup of it gives {published}"
     many = len(hits) > 1
     return f"the subgroup{'s' if many else ''} {', '.join(hits)} give{'' if many else 's'} {published}"
+
+
+def gap_phrase(share: float) -> str:
+    """How much of the gap between the best single world and the ceiling a share (of ``gap_closed``) closes."""
+    if not np.isfinite(share):
+        return "has no gap to close (the best single world reaches the ceiling)"
+    if share >= 1 - 1e-9:
+        return "closes the whole gap"
+    if abs(share) <= 1e-9:
+        return "closes none of the gap"
+    if share > 0:
+        return f"closes {share:.0%} of the gap"
+    return f"falls below the best single world by {-share:.0%} of the gap"
+
+
+def several_verdict(results: dict) -> str:
+    """The verdict on learning in several environments at once, from the chapter's results: how much of the gap
+    between the best single one-block world and the ceiling each method closes over the one-block family."""
+    ceiling, single = results["one_block_ceiling"], results["one_block_best_single"]
+    gap = ceiling - single
+    share = {k: (results[f"one_block_{k}"] - single) / gap if gap > 0 else float("nan")
+             for k in ("several", "gradient")}
+    return (f"Trained on all {results['one_block_worlds']} one-block worlds at once, the several-environments "
+            f"policy {gap_phrase(share['several'])} between the best single world ({single:.3f}) and the ceiling "
+            f"({ceiling:.3f}), reaching {results['one_block_several']:.3f}; the gradient policy "
+            f"{gap_phrase(share['gradient'])}, reaching {results['one_block_gradient']:.3f}.")
+
+
+def across_families(table: pd.DataFrame, shares: dict) -> str:
+    """How the methods trained on one family do over the others: ``shares`` maps each other family to its
+    ``gap_closed`` dict (of :func:`robo.beyond.several_experiments.gap_closed`), ``table`` is ``one_family``'s."""
+    u = table.set_index(["family", "method"]).utility
+    parts = [f"over {family} ({int(table[table.family == family].n_worlds.iloc[0]):,} worlds; ceiling "
+             f"{u[family, 'ceiling']:.3f}, best single world {u[family, 'best single']:.3f}) the several-environments "
+             f"policy {gap_phrase(s['several'])} and the gradient policy {gap_phrase(s['gradient'])}"
+             for family, s in shares.items()]
+    return "Trained on the one-block worlds, " + "; ".join(parts) + "."
+
+
+def _at(intervals: pd.DataFrame, method: str, quantity: str, m: int):
+    rows = intervals[(intervals.method == method) & (intervals.quantity == quantity) & (intervals.m == m)]
+    return rows.iloc[0] if len(rows) else None
+
+
+def curve_summary(intervals: pd.DataFrame, band: float) -> str:
+    """What the train-test curve shows at its largest m, method by method, with the ``band`` intervals
+    (:func:`robo.beyond.several_experiments.curve_intervals`'s table)."""
+    largest, smallest = int(intervals.m.max()), int(intervals.m.min())
+    names = {"several": "the several-environments policy", "gradient": "the gradient policy",
+             "best-single": "the best single training world", "q-learning": "Q-learning"}
+    parts = []
+    for method, name in names.items():
+        test, gap0, gap = (_at(intervals, method, q, m) for q, m in (("test", largest), ("gap", smallest),
+                                                                     ("gap", largest)))
+        if test is None:
+            continue
+        trend = "falling" if gap["mean"] < gap0["mean"] else "rising"
+        change = (f", its gap between train and test {trend} from {gap0['mean']:.3f} at m = {smallest} to "
+                  f"{gap['mean']:.3f}") if largest > smallest else f", {gap['mean']:.3f} below its train utility"
+        parts.append(f"{name} scores {test['mean']:.3f} over the family ({band:.0%} interval {test.low:.3f} to "
+                     f"{test.high:.3f}){change}")
+    ceiling = _at(intervals, "ceiling", "test", largest)
+    head = f"With {largest} training worlds, "
+    return head + "; ".join(parts) + (f". The ceiling is {ceiling['mean']:.3f}." if ceiling is not None else ".")
+
+
+def q_learning_summary(intervals: pd.DataFrame, steps: int) -> str:
+    """Where Q-learning, a training world drawn for each episode, stands on the curve against the
+    several-environments policy trained on the same worlds."""
+    q = intervals[(intervals.method == "q-learning") & (intervals.quantity == "test")].set_index("m")
+    if q.empty:
+        return "The curve's methods leave Q-learning out (`curve_methods`)."
+    best = int(q["mean"].idxmax())
+    text = (f"With {steps:,} steps whatever m, its test utility is highest at m = {best}: {q['mean'][best]:.3f} "
+            f"({q.low[best]:.3f} to {q.high[best]:.3f})")
+    several = intervals[(intervals.method == "several") & (intervals.quantity == "test")].set_index("m")
+    if not several.empty:
+        below = int((q["mean"] < several["mean"].reindex(q.index)).sum())
+        text += (f"; it is below the several-environments policy trained on the same worlds at {below} of the "
+                 f"{len(q)} training set sizes")
+    return text + "."
+
+
+def selection_summary(table: pd.DataFrame) -> str:
+    """The three ways of choosing the training set compared at the largest m
+    (:func:`robo.beyond.several_experiments.choose_training_set`'s table)."""
+    largest = int(table.m.max())
+    at = table[table.m == largest].groupby("rule").utility.mean()
+    greedy, random, most = at["greedy"], at["random"], at["most states"]
+    order = sorted(at.items(), key=lambda kv: -kv[1])
+    first = order[0][0]
+    return (f"With {largest} worlds, the greedy choice reaches {greedy:.3f}, random choices {random:.3f} on average "
+            f"and the worlds with the most states {most:.3f}: the {first} choice "
+            f"{'is best' if order[0][1] > order[1][1] else 'ties for best'}. The greedy choice's first world is "
+            f"{format_cells(table[(table.rule == 'greedy') & (table.m == 1)].blocks.iloc[0])}.")

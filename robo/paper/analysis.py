@@ -51,6 +51,36 @@ def confidence_band(groups, level: float = BAND):
     return stats["mean"], stats["mean"] - half, stats["mean"] + half
 
 
+def stratified_bootstrap(scores, statistic=None, level: float = BAND, resamples: int = 2000,
+                         rng: np.random.Generator | None = None) -> tuple[float, float, float]:
+    """The statistic of a score matrix and its ``level`` percentile interval by the stratified bootstrap.
+
+    As rliable computes its intervals (Agarwal et al. 2021): ``scores`` is ``(runs, tasks)``; each
+    resample draws, for every task (stratum) independently, as many runs with replacement; ``statistic``
+    maps a ``(runs, tasks)`` matrix to a number (default: the mean of all scores). With one task this is
+    the plain percentile bootstrap over the runs. ``rng`` is required, a ``numpy.random.Generator``.
+    Returns ``(statistic, low, high)``.
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator, such as numpy.random.default_rng(seed), got {rng!r}")
+    scores = np.asarray(scores, float)
+    if scores.ndim != 2 or 0 in scores.shape or not np.isfinite(scores).all():
+        raise ValueError(f"scores must be a finite (runs, tasks) matrix, got shape {scores.shape}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must be a number in (0, 1), got {level!r}")
+    if isinstance(resamples, bool) or not isinstance(resamples, (int, np.integer)) or resamples < 1:
+        raise ValueError(f"resamples must be an integer >= 1, got {resamples!r}")
+    runs, tasks = scores.shape
+    pick = rng.integers(0, runs, size=(resamples, runs, tasks))
+    drawn = np.take_along_axis(np.broadcast_to(scores, (resamples, runs, tasks)), pick, axis=1)
+    if statistic is None:
+        point, values = float(scores.mean()), drawn.mean(axis=(1, 2))
+    else:
+        point, values = float(statistic(scores)), np.array([statistic(x) for x in drawn], float)
+    low, high = np.quantile(values, [(1 - level) / 2, (1 + level) / 2])
+    return point, float(low), float(high)
+
+
 # --- Summaries of the chapters' results -------------------------------------------------------------
 
 def pose_reading(world: World, pose: int, sensor_range: int = 5) -> tuple[int, ...]:
