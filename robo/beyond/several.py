@@ -55,7 +55,7 @@ def check_worlds(worlds) -> tuple[World, ...]:
     """``worlds`` as a non-empty tuple of :class:`World`, else ``ValueError``."""
     worlds = tuple(worlds) if not isinstance(worlds, (str, bytes, World)) else ()
     if not worlds or not all(isinstance(w, World) for w in worlds):
-        raise ValueError("a training set is a non-empty list of World")
+        raise ValueError("worlds must be a non-empty list of World")
     return worlds
 
 

@@ -239,6 +239,14 @@ def train_test_curve(family: Family | str = "two-block", sizes: Sequence[int] = 
 
 
 QUANTITIES = ("train", "test", "outside", "gap")
+# The chapter's parameters for the full curve: m up to 256, more draws, every method, the learners' steps of the
+# learning chapter (its defaults run m up to 64 with three methods).
+FULL_CURVE = {"max_train_worlds": 256, "draws": 10, "curve_methods": ",".join(CURVE_METHODS), "steps": 200_000}
+
+
+def full_command(run: dict = FULL_CURVE) -> str:
+    """The command line that runs the several-environments chapter with ``run``'s parameters."""
+    return " ".join(["robo reproduce --only several-environments"] + [f"-p {k} {v}" for k, v in run.items()])
 
 
 def curve_intervals(table: pd.DataFrame, level: float = BAND, resamples: int = 2000, seed: int = 0) -> pd.DataFrame:

@@ -383,6 +383,11 @@ def several_comparison(table: pd.DataFrame, methods=None, ax=None):
     return ax
 
 
+# One colour per method, in every panel
+METHOD_COLORS = {"several": "#2ca02c", "gradient": "#ff7f0e", "best-single": "#1f77b4", "q-learning": "#d62728",
+                 "ceiling": "0.3"}
+
+
 def _bands(ax, rows: pd.DataFrame, label: str, **style):
     rows = rows.sort_values("m")
     (line,) = ax.plot(rows.m, rows["mean"], marker="o", ms=3, label=label, **style)
@@ -391,7 +396,9 @@ def _bands(ax, rows: pd.DataFrame, label: str, **style):
 
 
 def _by_m(ax, ylabel: str):
+    from matplotlib.ticker import ScalarFormatter
     ax.set_xscale("log", base=2)
+    ax.xaxis.set_major_formatter(ScalarFormatter())
     ax.set_xlabel("training worlds m")
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
@@ -419,8 +426,8 @@ def methods_by_m(intervals: pd.DataFrame, quantity: str = "test", ax=None):
     ax = axes(ax, (5, 3.6))
     rows = intervals[intervals.quantity == quantity]
     for method in dict.fromkeys(rows.method):
-        style = {"color": "0.3", "ls": "--"} if method == "ceiling" else {}
-        _bands(ax, rows[rows.method == method], method, **style)
+        style = {"ls": "--"} if method == "ceiling" else {}
+        _bands(ax, rows[rows.method == method], method, color=METHOD_COLORS.get(method), **style)
     return _by_m(ax, {"gap": "train − test"}.get(quantity, f"{quantity} utility"))
 
 
