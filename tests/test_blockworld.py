@@ -132,6 +132,25 @@ def test_family_observation_matches_one_world_at_a_time():
         assert np.array_equal(single.R, m.R)
 
 
+@pytest.mark.parametrize("estimate", ["reachable", "stationary"])
+def test_another_reward_observes_r_alone_and_equals_observing_afresh(estimate):
+    from dataclasses import fields
+
+    from robo.blockworld.realization import OBSERVE_CHUNK
+    from robo.blockworld.rewards import RewardFunction
+    ws = [World(), World(((0, 0),)), World(((3, 4), (4, 3))), World(((2, 2), (2, 3), (6, 1)))]
+    options = SimulatorOptions(estimate=estimate)
+    first = observe(ws, options)
+    for reward in (RewardFunction(inequalities="literal"), RewardFunction(precedence="punish", far=2)):
+        moved, fresh = first.with_reward(reward), observe(ws, options, reward)
+        assert moved.reward_function == reward and not np.array_equal(moved.reward, first.reward)
+        for f in fields(fresh):
+            assert np.array_equal(getattr(moved, f.name), getattr(fresh, f.name)), f.name
+    many = [World(((i % 8, i // 8 % 8),)) for i in range(OBSERVE_CHUNK + 3)]  # more than one chunk
+    reward = RewardFunction(inequalities="literal")
+    assert np.array_equal(observe(many).with_reward(reward).reward, observe(many, reward=reward).reward)
+
+
 def test_encode_decode_roundtrip():
     codes = np.arange(state_action_space().n_states)
     assert np.array_equal(encode(decode(codes)), codes)

@@ -1,9 +1,13 @@
 """The experiments: worlds' policies evaluated over a family, and the counts of realizations and fingerprints."""
 import numpy as np
+import pytest
 
-from robo.blockworld.families import parse_family
+from robo.blockworld.families import parse_family, random_worlds
+from robo.blockworld.realization import observe
+from robo.blockworld.rewards import RewardFunction
 from robo.blockworld.simulator import SimulatorOptions, World
 from robo.blockworld.symmetry import transform
+from robo.engine import batch
 from robo.engine.distributed import Engine
 from robo.paper import experiments
 from robo.paper.experiments import best_by_blocks, generalize, random_policy_utilities, rank, transfer
@@ -54,3 +58,44 @@ def test_fingerprints_agree_exactly_when_the_numbers_must():
     assert experiments.fingerprint(TARGET, SimulatorOptions(lateral="sidestep")) != base
     assert experiments.fingerprint(TARGET, gamma=0.9) != base
     assert rank(TARGET, SimulatorOptions(estimate="all")).equals(rank(TARGET))
+
+
+def test_a_trained_experiment_ranks_bit_for_bit_as_the_batched_experiment():
+    for family in (TARGET, parse_family("one-block")):
+        for ties in ("exact", "value-iteration"):
+            u, n_states = batch.generalization_utilities(family.worlds, ties=ties,
+                                                         closed_under_symmetry=family.closed_under_symmetry)
+            table = rank(family, ties=ties).sort_values("world")
+            assert np.array_equal(table.utility.to_numpy(), u) and np.array_equal(table.n_states.to_numpy(), n_states)
+    given = experiments.trained_family(TARGET, realizations=observe([TARGET.worlds[i] for i in
+                                                                     batch.plan(TARGET.worlds).evaluated]))
+    assert given.fingerprint == experiments.trained_family(TARGET).fingerprint
+    with pytest.raises(ValueError, match="realizations of 2 worlds given, the plan evaluates 6"):
+        experiments.trained_family(TARGET, realizations=observe(TARGET.worlds[:2]))
+
+
+def test_how_many_blocks_averages_each_runs_batched_experiment():
+    table = experiments.how_many_blocks(max_blocks=3, worlds_per_count=2, runs=2, seed=4)
+    for run, child in enumerate(np.random.SeedSequence(4).spawn(2)):
+        rng = np.random.default_rng(child)
+        worlds = [w for n in (1, 2, 3) for w in random_worlds(n, 2, rng)]
+        u, _ = batch.generalization_utilities(worlds)
+        assert list(table[table.run == run].utility) == [float(u[2 * i:2 * i + 2].mean()) for i in range(3)]
+
+
+def test_blocks_fingerprints_agree_exactly_when_the_numbers_must():
+    setup = dict(max_blocks=3, worlds_per_count=2, runs=2, seed=4)
+    base = experiments.blocks_fingerprint(**setup)
+    assert experiments.blocks_fingerprint(**setup, options=SimulatorOptions(estimate="all")) == base
+    assert experiments.blocks_fingerprint(**setup, options=SimulatorOptions(lateral="sidestep")) != base
+    assert experiments.blocks_fingerprint(**{**setup, "seed": 5}) != base
+    assert experiments.how_many_blocks(**setup, options=SimulatorOptions(estimate="all")).equals(
+        experiments.how_many_blocks(**setup))
+
+
+def test_realization_counts_read_s_e_and_p_under_any_reward():
+    world = World(((1, 2), (5, 5)))
+    images = [transform(world, g) for g in range(8)] + [World(((0, 0),))]
+    options = SimulatorOptions(estimate="stationary")
+    assert experiments.realization_counts(observe(images, options, RewardFunction(inequalities="literal"))) \
+        == experiments.distinct_realizations(images, options) == (3, 2)

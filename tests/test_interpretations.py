@@ -4,7 +4,7 @@ import pandas as pd
 import pytest
 
 from robo.blockworld.families import parse_family
-from robo.paper import analysis, experiments
+from robo.paper import analysis, experiments, interpretations
 from robo.paper.interpretations import (
     BY_KEY,
     DEFAULTS,
@@ -68,6 +68,19 @@ def test_default_reading_matches_the_numbers_it_was_chosen_on_and_ranks_as_the_c
     assert values["two_block_realizations"] <= values["two_block_distinct"]
 
 
+def test_combinations_that_coincide_share_their_rankings(monkeypatch):
+    ranked = []
+    table = experiments.Trained.table
+    monkeypatch.setattr(experiments.Trained, "table", lambda self: ranked.append(self.name) or table(self))
+    monkeypatch.setattr(interpretations, "_STAGES", interpretations._Stages())
+    same = [DEFAULTS, {**DEFAULTS, "estimate": "all"}, {**DEFAULTS, "ties": "value-iteration"}]
+    grid = score(same)
+    assert sorted(ranked) == ["one-block", "two-block"]
+    alone = measure(DEFAULTS)
+    assert all(row_of(grid, reading)[key] == value for reading in same for key, value in alone.items())
+    assert len(interpretations._STAGES.counts) == 1  # one count of the two-block realizations: the same S_E and P
+
+
 def test_literal_reading_does_not():
     table = score([DEFAULTS, LITERAL])
     assert list(table.default) == [True, False] and table.matches.iloc[1] < table.matches.iloc[0]
@@ -83,6 +96,17 @@ def test_the_peak_is_scored_for_the_best_combinations_only():
     assert table.peak_blocks.iloc[0] == analysis.mean_peak(runs) and np.isnan(table.peak_blocks.iloc[1])
     with pytest.raises(ValueError, match="peak needs exactly max_blocks, worlds_per_count, runs, seed"):
         score([DEFAULTS], peak={"runs": 2})
+
+
+def test_combinations_whose_runs_coincide_share_one_peak_experiment(monkeypatch):
+    setup = dict(max_blocks=3, worlds_per_count=2, runs=2, seed=1)
+    readings = [DEFAULTS, {**DEFAULTS, "estimate": "all"}, {**DEFAULTS, "lateral": "sidestep"}]
+    expected = [analysis.mean_peak(experiments.how_many_blocks(**setup, **settings(r))) for r in readings]
+    calls = []
+    run = experiments.how_many_blocks
+    monkeypatch.setattr(experiments, "how_many_blocks", lambda **kwargs: calls.append(kwargs) or run(**kwargs))
+    assert interpretations._peaks(readings, 0.95, setup, cached=False) == expected
+    assert [c["options"] for c in calls] == [settings(r)["options"] for r in (readings[0], readings[2])]
 
 
 def fake_scores(values, n_rows=None):

@@ -14,7 +14,7 @@ every MDP built from it share one source of truth: :func:`robo.blockworld.simula
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -106,6 +106,13 @@ class Realizations:
         return Realizations(tuple(self.worlds[w] for w in members), self.options, self.reward_function, offsets,
                             states, pose_state, successor, self.weight[members], self.reward[members])
 
+    def with_reward(self, reward: RewardFunction) -> Realizations:
+        """The same realizations under another reward function: S_E and P do not depend on it, so only R is
+        observed again (and the long-run weights of ``estimate="stationary"`` are not solved again)."""
+        table = np.concatenate([_rewards(self.worlds[i:i + OBSERVE_CHUNK], self.options, reward)
+                                for i in range(0, len(self), OBSERVE_CHUNK)])
+        return replace(self, reward_function=reward, reward=table)
+
     def transitions(self, w: int) -> np.ndarray:
         """World ``w``'s dense ``P[a, s, s']``, shape ``(A, n, n)``."""
         lo, hi = self.offsets[w], self.offsets[w + 1]
@@ -190,11 +197,25 @@ def _observe(worlds: tuple, options: SimulatorOptions, reward: RewardFunction) -
     pose_state = np.where(weight > 0, gid, -1)
     successor_state = np.take_along_axis(gid[:, :, None], successor.reshape(n_worlds, -1, 1), 1) \
         .reshape(successor.shape)
-    n_actions = successor.shape[-1]
-    rewards = reward(code[:, :, None], np.arange(n_actions)[None, None, :],
-                     np.take_along_axis(code, successor.reshape(n_worlds, -1), 1).reshape(successor.shape),
-                     options.sensor_range)
+    rewards = _reward_table(code, successor, options, reward)
     return Realizations(worlds, options, reward, offsets, states, pose_state, successor_state, weight, rewards)
+
+
+def _reward_table(code: np.ndarray, successor: np.ndarray, options: SimulatorOptions,
+                  reward: RewardFunction) -> np.ndarray:
+    """``reward[w, pose, a]``: R of every pose's reading ``code``, action and successor pose."""
+    n_worlds, n_actions = successor.shape[0], successor.shape[-1]
+    return reward(code[:, :, None], np.arange(n_actions)[None, None, :],
+                  np.take_along_axis(code, successor.reshape(n_worlds, -1), 1).reshape(successor.shape),
+                  options.sensor_range)
+
+
+def _rewards(worlds: tuple, options: SimulatorOptions, reward: RewardFunction) -> np.ndarray:
+    """The reward table of :func:`_observe`, alone."""
+    blocks = occupancies(worlds)
+    successor, _ = step(blocks, options)
+    return _reward_table(encode(sensor_readings(blocks, options.sensor_range), options.sensor_range), successor,
+                         options, reward)
 
 
 def realize(world: World = World(), options: SimulatorOptions = SimulatorOptions(),

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Sequence
-from functools import lru_cache
+from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pandas as pd
 
 from robo.blockworld.families import Family, parse_family, random_worlds
-from robo.blockworld.realization import observe, realize
+from robo.blockworld.realization import Realizations, observe, realize
 from robo.blockworld.rewards import RewardFunction
 from robo.blockworld.simulator import ACTIONS, SENSORS, SimulatorOptions, World, decode
 from robo.blockworld.symmetry import MIRROR_ACTIONS, classes, mirror_states
@@ -56,6 +57,79 @@ def generalize(world: World, family: Family, options: SimulatorOptions = DEFAULT
     return float(batch.cross_utilities(policy[None], observe(family.worlds, options, reward), gamma).mean())
 
 
+@dataclass(frozen=True, eq=False)
+class Trained:
+    """What the experiment of Sects. 8 and 9 computes its numbers from, before its costly cross-evaluation.
+
+    The plan (:func:`robo.engine.batch.plan`), the realizations of the worlds it evaluates in, the random
+    optimal policies it trains and γ. Settings that differ only where they coincide (two estimates of P
+    that give the same P, two tie tests that find the same optimal actions) train identical experiments,
+    and :attr:`fingerprint` says so before anything is evaluated.
+    """
+
+    name: str
+    worlds: tuple[World, ...]
+    plan: batch.Plan
+    realizations: Realizations  # of the worlds plan.evaluated
+    policies: np.ndarray  # (K, |S|, A), of plan.trained
+    gamma: float
+
+    @cached_property
+    def fingerprint(self) -> str:
+        """A hash of everything :meth:`utilities` computes its numbers from: equal hashes, equal numbers."""
+        R, p = self.realizations, self.plan
+        digest = hashlib.sha256(f"{self.name} {float(self.gamma)!r}".encode())
+        for part in (R.offsets, R.states, R.pose_state, R.successor_state, R.weight, R.reward, self.policies,
+                     p.weight, p.policy_of, p.class_of):
+            digest.update(np.ascontiguousarray(part).tobytes())
+        return digest.hexdigest()
+
+    @property
+    def n_states(self) -> np.ndarray:
+        """|S_E| of every world, shape ``(W,)``."""
+        return self.realizations.n_states[self.plan.class_of]
+
+    def utilities(self) -> np.ndarray:
+        """:math:`V_{\\mathbf{E}}(\\pi_i^{rand*})` of every world, shape ``(W,)``: the cross-evaluation.
+
+        Bit for bit :func:`robo.engine.batch.generalization_utilities`, in the same blocks of worlds.
+        """
+        R, p = self.realizations, self.plan
+        blocks = (batch.cross_utilities(self.policies, R, self.gamma, worlds=np.arange(lo, min(lo + batch.CLASS_CHUNK,
+                                                                                                len(R))))
+                  for lo in range(0, len(R), batch.CLASS_CHUNK))
+        return p.spread(batch.family_means(blocks, p.weight))
+
+    def table(self) -> pd.DataFrame:
+        """The ranking of :func:`rank`: every world, the one that generalizes best first."""
+        return _table(self.worlds, self.n_states, self.utilities())
+
+
+def trained(worlds, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+            ties: str = "exact", gamma: float = GAMMA, closed_under_symmetry: bool = False, use_symmetry: bool = True,
+            name: str = "", realizations: Realizations | None = None) -> Trained:
+    """The :class:`Trained` experiment on ``worlds``: planned, observed and trained, not yet evaluated.
+
+    ``realizations``, if given, are those of the worlds the plan evaluates in, observed already.
+    """
+    worlds = tuple(worlds)
+    p = batch.plan(worlds, closed_under_symmetry, use_symmetry)
+    if realizations is None:
+        realizations = observe([worlds[i] for i in p.evaluated], options, reward)
+    elif len(realizations) != p.evaluated.size:
+        raise ValueError(f"realizations of {len(realizations)} worlds given, the plan evaluates {p.evaluated.size}")
+    policies = batch.train(realizations.subset(p.trained), gamma, ties)
+    return Trained(name, worlds, p, realizations, policies, gamma)
+
+
+def trained_family(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS,
+                   reward: RewardFunction = DEFAULT_REWARD, ties: str = "exact", gamma: float = GAMMA,
+                   use_symmetry: bool = True, realizations: Realizations | None = None) -> Trained:
+    """:func:`trained` on a family's worlds, sharing what its symmetry allows."""
+    return trained(family.worlds, options, reward, ties, gamma, family.closed_under_symmetry, use_symmetry,
+                   family.name, realizations)
+
+
 def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
          ties: str = "exact", gamma: float = GAMMA, engine=None, use_symmetry: bool = True) -> pd.DataFrame:
     """Every world of ``family``, the one that generalizes best first (Sect. 8).
@@ -63,20 +137,18 @@ def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: Re
     Columns: ``world`` (index in the family), ``blocks``, ``n_states``, ``utility``.
     With ``engine`` (a :class:`robo.engine.distributed.Engine`) the work runs in
     resumable chunks on Dask, with the same numbers, and ``table.attrs["cost"]``
-    holds the run's :class:`robo.engine.distributed.Cost`; without, in this process.
+    holds the run's :class:`robo.engine.distributed.Cost`; without, in this process
+    (:func:`trained_family`, then :meth:`Trained.table`).
     ``use_symmetry=False`` computes every world and pair on its own (same numbers, far slower).
     """
     if engine is None:
-        u, n_states = batch.generalization_utilities(family.worlds, options, reward, gamma, ties,
-                                                     family.closed_under_symmetry, use_symmetry=use_symmetry)
-    else:
-        from robo.engine import distributed
-        res = distributed.generalization_utilities(family.worlds, options, reward, gamma, ties,
-                                                   family.closed_under_symmetry, engine, use_symmetry)
-        table = _table(family.worlds, res.n_states, res.utility)
-        table.attrs["cost"] = res.cost
-        return table
-    return _table(family.worlds, n_states, u)
+        return trained_family(family, options, reward, ties, gamma, use_symmetry).table()
+    from robo.engine import distributed
+    res = distributed.generalization_utilities(family.worlds, options, reward, gamma, ties,
+                                               family.closed_under_symmetry, engine, use_symmetry)
+    table = _table(family.worlds, res.n_states, res.utility)
+    table.attrs["cost"] = res.cost
+    return table
 
 
 def transfer(sources: Sequence[World], family: Family, options: SimulatorOptions = DEFAULT_OPTIONS,
@@ -193,14 +265,33 @@ def how_many_blocks(max_blocks: int = 10, worlds_per_count: int = 10, runs: int 
     Columns: ``run``, ``n_blocks``, ``utility``.
     """
     rows = []
-    for run, child in enumerate(np.random.SeedSequence(seed).spawn(runs)):
-        rng = np.random.default_rng(child)
-        counts = np.repeat(np.arange(1, max_blocks + 1), worlds_per_count)
-        worlds = [w for n in range(1, max_blocks + 1) for w in random_worlds(n, worlds_per_count, rng)]
-        u, _ = batch.generalization_utilities(worlds, options, reward, gamma, ties)
+    for run, experiment in enumerate(blocks_runs(max_blocks, worlds_per_count, runs, seed, options, reward, ties,
+                                                 gamma)):
+        u = experiment.utilities()
+        counts = np.array([len(w.blocks) for w in experiment.worlds])
         for n in range(1, max_blocks + 1):
             rows.append({"run": run, "n_blocks": n, "utility": float(u[counts == n].mean())})
     return pd.DataFrame(rows)
+
+
+def blocks_runs(max_blocks: int = 10, worlds_per_count: int = 10, runs: int = 30, seed: int = 0,
+                options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                ties: str = "exact", gamma: float = GAMMA):
+    """The runs of :func:`how_many_blocks`, each a :class:`Trained` experiment on its worlds, one at a time."""
+    for child in np.random.SeedSequence(seed).spawn(runs):
+        rng = np.random.default_rng(child)
+        worlds = [w for n in range(1, max_blocks + 1) for w in random_worlds(n, worlds_per_count, rng)]
+        yield trained(worlds, options, reward, ties, gamma)
+
+
+def blocks_fingerprint(max_blocks: int = 10, worlds_per_count: int = 10, runs: int = 30, seed: int = 0,
+                       options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+                       ties: str = "exact", gamma: float = GAMMA) -> str:
+    """A hash of everything :func:`how_many_blocks` computes its numbers from (every run's fingerprint)."""
+    digest = hashlib.sha256(f"{max_blocks} {worlds_per_count}".encode())
+    for experiment in blocks_runs(max_blocks, worlds_per_count, runs, seed, options, reward, ties, gamma):
+        digest.update(experiment.fingerprint.encode())
+    return digest.hexdigest()
 
 
 # --- Sect. 9.3: symmetry counts ----------------------------------------------------------------
@@ -229,11 +320,16 @@ P_TOLERANCE = 1e-9  # realizations whose P differ by less are the same: long-run
 
 def distinct_realizations(worlds, options: SimulatorOptions = DEFAULT_OPTIONS) -> tuple[int, int]:
     """How many distinct realizations (S_E and P) the worlds have, and how many up to a mirror."""
-    realizations = observe(worlds, options)
+    return realization_counts(observe(worlds, options))
+
+
+def realization_counts(realizations: Realizations) -> tuple[int, int]:
+    """:func:`distinct_realizations` of worlds observed already (under any reward: it reads S_E and P only)."""
+    sensor_range = realizations.options.sensor_range
     plain, mirrored = {}, {}  # (S_E, support of P) -> the P of the distinct realizations seen with it
-    for w in range(len(worlds)):
+    for w in range(len(realizations)):
         states, P = realizations.local_states(w), realizations.transitions(w)
-        image = mirror_states(states, options.sensor_range)
+        image = mirror_states(states, sensor_range)
         order = np.argsort(image)
         mirror = (image[order], P[MIRROR_ACTIONS][:, order][:, :, order])
         if not _seen(plain, states, P):
@@ -359,20 +455,7 @@ def fingerprint(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, rew
     """A hash of everything :func:`rank` computes its numbers from: equal hashes rank the family identically.
 
     That is the realizations it evaluates in, the random optimal policies it
-    trains and γ, so settings that differ only where they coincide (for example
+    trains and γ (:attr:`Trained.fingerprint`), so settings that differ only where they coincide (for example
     two estimates of P that give the same P) share a fingerprint.
     """
-    p = batch.plan(family.worlds, family.closed_under_symmetry)
-    realizations = _evaluated(family, options, reward)
-    policies = batch.train(realizations.subset(p.trained), gamma, ties)
-    digest = hashlib.sha256(f"{family.name} {float(gamma)!r}".encode())
-    for part in (realizations.offsets, realizations.states, realizations.pose_state, realizations.successor_state,
-                 realizations.weight, realizations.reward, policies):
-        digest.update(np.ascontiguousarray(part).tobytes())
-    return digest.hexdigest()
-
-
-@lru_cache(maxsize=2)  # consecutive calls differ in the tie rule only
-def _evaluated(family: Family, options: SimulatorOptions, reward: RewardFunction):
-    p = batch.plan(family.worlds, family.closed_under_symmetry)
-    return observe([family.worlds[i] for i in p.evaluated], options, reward)
+    return trained_family(family, options, reward, ties, gamma).fingerprint

@@ -28,7 +28,8 @@ The book's interpretations chapter shows which combinations reproduce which numb
 """
 from __future__ import annotations
 
-from dataclasses import replace
+import hashlib
+from dataclasses import astuple, replace
 from functools import lru_cache
 from itertools import product
 
@@ -39,7 +40,7 @@ from threadpoolctl import threadpool_limits
 from robo.blockworld.families import parse_family
 from robo.blockworld.readings import BY_NAME, CHOICES, Readings, default
 from robo.blockworld.simulator import SimulatorOptions, World
-from robo.engine import cache
+from robo.engine import batch, cache
 from robo.formalism.mdp import GAMMA
 from robo.paper.published import Published, join_and, published
 
@@ -111,14 +112,13 @@ def settings(reading: dict) -> dict:
 
 def measure(reading: dict, gamma: float = GAMMA) -> dict:
     """Every quantity of :data:`TARGETS` under one combination of readings."""
-    from robo.paper.analysis import best_worlds, extremes
-    from robo.paper.experiments import rank, world_summary
+    from robo.paper.analysis import best_worlds
     s = settings(reading)
     with threadpool_limits(1):  # many small solves (the long-run weights): BLAS threads only get in each other's way
-        empty = world_summary(World(), **s, gamma=gamma)
-        one = rank(parse_family("one-block"), **s, gamma=gamma)
-        two = extremes(_two_block_rank(reading, gamma))
-        plain, mirrored = _realization_counts(s["options"])
+        empty = _STAGES.empty_world(s, gamma)
+        one = _STAGES.ranking("one-block", s, gamma)
+        two = _STAGES.extremes("two-block", s, gamma)
+        plain, mirrored = _STAGES.realization_counts(s)
     best = best_worlds(one)
     return {"empty_optimal": empty["optimal"], "empty_random": empty["random"],
             "one_block_min": one.utility.min(), "one_block_max": one.utility.max(),
@@ -128,28 +128,93 @@ def measure(reading: dict, gamma: float = GAMMA) -> dict:
             "two_block_classes": _class_count(), "two_block_realizations": mirrored, "two_block_distinct": plain}
 
 
-_RANKS: dict = {}  # fingerprint -> the two-block ranking, shared by combinations that coincide
+class _Stages:
+    """The stages of :func:`measure`, each computed once per distinct input while combinations are measured.
+
+    A family is observed once per simulator options (another reward function observes R alone, see
+    :meth:`robo.blockworld.realization.Realizations.with_reward`), its random optimal policies trained
+    once per realizations and tie test, ranked once per :attr:`robo.paper.experiments.Trained.fingerprint`
+    (rankings identical in what they are computed from are one ranking), and its realizations counted
+    once per distinct S_E and P. Only the realizations and policies of the options measured last are kept;
+    the rankings kept are small (the one-block table, the two-block extremes).
+    """
+
+    def __init__(self):
+        self.options = None
+        self.observed: dict = {}  # (family, reward) -> Realizations of the worlds the plan evaluates in
+        self.trained: dict = {}  # (family, reward, ties, gamma) -> experiments.Trained
+        self.rankings: dict = {}  # (family, fingerprint) -> the one-block table, or the two-block extremes
+        self.counts: dict = {}  # digest of the two-block S_E and P -> realization_counts
+        self.empty: dict = {}  # (empty world's realization, ties, gamma) -> world_summary
+
+    def _current(self, options: SimulatorOptions) -> None:
+        if options != self.options:
+            self.options, self.observed, self.trained = options, {}, {}
+
+    def realizations(self, name: str, options: SimulatorOptions, reward):
+        from robo.blockworld.realization import observe
+        self._current(options)
+        if (name, reward) not in self.observed:
+            seen = [R for (n, _), R in self.observed.items() if n == name]
+            if seen:
+                self.observed[name, reward] = seen[0].with_reward(reward)
+            else:
+                family = parse_family(name)
+                p = batch.plan(family.worlds, family.closed_under_symmetry)
+                self.observed[name, reward] = observe([family.worlds[i] for i in p.evaluated], options, reward)
+        return self.observed[name, reward]
+
+    def experiment(self, name: str, s: dict, gamma: float):
+        from robo.paper.experiments import trained_family
+        key = (name, s["reward"], s["ties"], gamma)
+        R = self.realizations(name, s["options"], s["reward"])
+        if key not in self.trained:
+            self.trained[key] = trained_family(parse_family(name), **s, gamma=gamma, realizations=R)
+        return self.trained[key]
+
+    def ranking(self, name: str, s: dict, gamma: float) -> pd.DataFrame:
+        experiment = self.experiment(name, s, gamma)
+        key = (name, experiment.fingerprint)
+        if key not in self.rankings:
+            self.rankings[key] = experiment.table()
+        return self.rankings[key]
+
+    def extremes(self, name: str, s: dict, gamma: float) -> dict:
+        from robo.paper.analysis import extremes
+        experiment = self.experiment(name, s, gamma)
+        key = (name, experiment.fingerprint)
+        if key not in self.rankings:
+            self.rankings[key] = extremes(experiment.table())
+        return self.rankings[key]
+
+    def realization_counts(self, s: dict) -> tuple[int, int]:
+        """Distinct two-block realizations, plain and up to a mirror; rotations give identical ones,
+        so one world of each rotation class (those the plan evaluates in) stands for it."""
+        from robo.paper.experiments import realization_counts
+        R = self.realizations("two-block", s["options"], s["reward"])  # any reward: the counts read S_E and P
+        key = _digest(R.offsets, R.states, R.pose_state, R.successor_state, R.weight)
+        if key not in self.counts:
+            self.counts[key] = realization_counts(R)
+        return self.counts[key]
+
+    def empty_world(self, s: dict, gamma: float) -> dict:
+        from robo.blockworld.realization import realize
+        from robo.paper.experiments import world_summary
+        m = realize(World(), s["options"], s["reward"])
+        key = (_digest(m.states, m.P, m.R), s["ties"], gamma)
+        if key not in self.empty:
+            self.empty[key] = world_summary(World(), **s, gamma=gamma)
+        return self.empty[key]
 
 
-def _two_block_rank(reading: dict, gamma: float) -> pd.DataFrame:
-    """:func:`robo.paper.experiments.rank` of the two-block family, computed once per distinct fingerprint."""
-    from robo.paper.experiments import fingerprint, rank
-    family, s = parse_family("two-block"), settings(reading)
-    key = fingerprint(family, **s, gamma=gamma)
-    if key not in _RANKS:
-        _RANKS[key] = rank(family, **s, gamma=gamma)
-    return _RANKS[key]
+def _digest(*parts) -> str:
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(np.ascontiguousarray(part).tobytes())
+    return digest.hexdigest()
 
 
-@lru_cache(maxsize=64)
-def _realization_counts(options: SimulatorOptions) -> tuple[int, int]:
-    """Distinct two-block realizations, plain and up to a mirror; rotations give identical ones,
-    so one world of each rotation class stands for it."""
-    from robo.blockworld.symmetry import classes
-    from robo.paper.experiments import distinct_realizations
-    worlds = parse_family("two-block").worlds
-    _, first = np.unique(classes(worlds, range(4)), return_index=True)
-    return distinct_realizations([worlds[i] for i in first], options)
+_STAGES = _Stages()
 
 
 @lru_cache(maxsize=1)
@@ -159,37 +224,59 @@ def _class_count() -> int:
     return int(classes(parse_family("two-block").worlds).max() + 1)
 
 
+def _order(reading: dict) -> tuple:
+    """Combinations sorted by this key are measured options by options, then reward by reward."""
+    s = settings(reading)
+    return astuple(s["options"]), astuple(s["reward"]), s["ties"]
+
+
 def score(readings=None, gamma: float = GAMMA, progress=None, cached: bool = False, peak: dict | None = None
           ) -> pd.DataFrame:
     """One row per combination: its readings, every quantity of :data:`TARGETS`, how many match; best first.
 
-    With ``cached``, each combination's quantities go through :mod:`robo.engine.cache`.
+    The combinations are measured options by options, so that what they share is computed once
+    (:class:`_Stages`). With ``cached``, each combination's quantities go through :mod:`robo.engine.cache`.
     ``peak`` (the arguments of :func:`robo.paper.experiments.how_many_blocks` named
     in :data:`PEAK_SETUP`) also scores Sect. 9.1's peak (column ``peak_blocks``)
     for the combinations with the most matches; other rows hold NaN.
     """
     readings = combinations() if readings is None else list(readings)
-    rows = []
-    for reading in (readings if progress is None else progress(readings)):
-        values = cache.cached(measure, reading=reading, gamma=gamma) if cached else measure(reading, gamma)
-        rows.append({**reading, **values, "matches": sum(t.matches(values[key]) for key, t in TARGETS.items())})
+    order = sorted(range(len(readings)), key=lambda i: _order(readings[i]))
+    values = {}
+    try:
+        for i in (order if progress is None else progress(order)):
+            reading = readings[i]
+            values[i] = cache.cached(measure, reading=reading, gamma=gamma) if cached else measure(reading, gamma)
+    finally:
+        _STAGES._current(None)  # let the last options' realizations and policies go
+    rows = [{**reading, **values[i], "matches": sum(t.matches(values[i][key]) for key, t in TARGETS.items())}
+            for i, reading in enumerate(readings)]
     table = pd.DataFrame(rows)
     table["default"] = np.all([table[k] == v for k, v in DEFAULTS.items()], axis=0)
     if peak is not None:
+        top = np.flatnonzero(table.matches == table.matches.max())
         table["peak_blocks"] = np.nan
-        for i in np.flatnonzero(table.matches == table.matches.max()):
-            table.loc[i, "peak_blocks"] = _peak(readings[i], gamma, peak, cached)
+        for i, value in zip(top, _peaks([readings[i] for i in top], gamma, peak, cached)):
+            table.loc[i, "peak_blocks"] = value
     return table.sort_values("matches", ascending=False, kind="stable").reset_index(drop=True)
 
 
-def _peak(reading: dict, gamma: float, setup: dict, cached: bool) -> int:
+def _peaks(readings: list[dict], gamma: float, setup: dict, cached: bool) -> list[int]:
+    """Sect. 9.1's peak under each combination; combinations whose runs coincide in everything they are
+    computed from (:func:`robo.paper.experiments.blocks_fingerprint`) share one experiment, that of the first."""
     from robo.paper.analysis import mean_peak
-    from robo.paper.experiments import how_many_blocks
+    from robo.paper.experiments import blocks_fingerprint, how_many_blocks
     if set(setup) != set(PEAK_SETUP):
         raise ValueError(f"peak needs exactly {', '.join(PEAK_SETUP)}, got {', '.join(setup) or 'nothing'}")
-    kwargs = {**setup, **settings(reading), "gamma": gamma}
-    table = cache.cached(how_many_blocks, **kwargs) if cached else how_many_blocks(**kwargs)
-    return mean_peak(table)
+    run = (lambda fn, **kwargs: cache.cached(fn, **kwargs)) if cached else (lambda fn, **kwargs: fn(**kwargs))
+    peaks, out = {}, []
+    for reading in readings:
+        kwargs = {**setup, **settings(reading), "gamma": gamma}
+        key = run(blocks_fingerprint, **kwargs) if len(readings) > 1 else None
+        if key not in peaks:
+            peaks[key] = mean_peak(run(how_many_blocks, **kwargs))
+        out.append(peaks[key])
+    return out
 
 
 def row_of(scores: pd.DataFrame, reading: dict) -> pd.Series:
