@@ -13,11 +13,12 @@ $(STAMP): requirements.txt pyproject.toml
 	$(BIN)/python -m pip install --quiet --no-deps -e .
 	@touch $@
 
-# The import contract (pyproject.toml, DESIGN.md) and the linter first, then the tests.
+# The import contract (pyproject.toml, DESIGN.md) and the linter first, then the tests, a worker per core
+# (pytest-xdist); the tests of the small book share one worker, so that it is built once.
 test: $(STAMP)
 	$(BIN)/lint-imports
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto --dist loadgroup
 
 # Execute every chapter with papermill, then build _build/html (offline, warnings as errors).
 book: $(STAMP)

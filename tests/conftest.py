@@ -7,11 +7,13 @@ from pathlib import Path
 import hypothesis.strategies as st
 import pytest
 from hypothesis import settings
+from threadpoolctl import threadpool_limits
 
 from robo.blockworld.simulator import SIZE, World
 
 settings.register_profile("robo", max_examples=40, deadline=None)
 settings.load_profile("robo")
+threadpool_limits(1)  # the tests solve many small systems, a worker per core (pytest-xdist): one BLAS thread each
 
 cells = st.tuples(st.integers(0, SIZE - 1), st.integers(0, SIZE - 1))
 worlds = st.sets(cells, max_size=12).map(lambda s: World(tuple(s)))
@@ -40,6 +42,15 @@ def book_sources(root: Path) -> Path:
         if page.is_file() and page.suffix not in (".ipynb", ".csv"):
             shutil.copy(page, root / "book" / page.name)
     return root
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items):
+    """Every test of the small book runs on one worker (`make test`: pytest-xdist, ``--dist loadgroup``), so that
+    the book is built once."""
+    for item in items:
+        if "small_book" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("small_book"))
 
 
 @pytest.fixture(scope="session")

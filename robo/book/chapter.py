@@ -25,12 +25,20 @@ from robo.book.chapters import chapter as chapter_spec
 
 
 def open(stem: str, namespace: dict) -> Chapter:  # noqa: A001 - reads like the notebook line
-    """The chapter ``stem`` with its parameters read from ``namespace`` and checked."""
+    """The chapter ``stem`` with its parameters read from ``namespace`` and checked.
+
+    From here on the chapter's process uses one BLAS thread: chapters solve many small systems (about
+    a hundred states each), for which more threads only get in each other's way, many times over on a
+    busy machine; the batched solvers hold one thread anyway (:func:`robo.engine.batch.cross_utilities`).
+    """
+    from threadpoolctl import threadpool_limits
     spec = chapter_spec(stem)
     missing = [p.name for p in spec.parameters if p.name not in namespace]
     if missing:
         raise ValueError(f"chapter {stem}: the parameters cell lacks {', '.join(missing)}")
-    return Chapter(stem, {p.name: p.check(namespace[p.name]) for p in spec.parameters})
+    chapter = Chapter(stem, {p.name: p.check(namespace[p.name]) for p in spec.parameters})
+    threadpool_limits(1)
+    return chapter
 
 
 def _plain(value):
