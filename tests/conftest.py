@@ -44,13 +44,25 @@ def book_sources(root: Path) -> Path:
     return root
 
 
+# Session fixtures too costly to build twice, and the group of the tests that use them: each group runs on one
+# worker (`make test`: pytest-xdist, ``--dist loadgroup``), so each fixture is built once.
+GROUPS = {"small_book": "small_book", "two_block_ranking": "two-block"}
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(items):
-    """Every test of the small book runs on one worker (`make test`: pytest-xdist, ``--dist loadgroup``), so that
-    the book is built once."""
     for item in items:
-        if "small_book" in getattr(item, "fixturenames", ()):
-            item.add_marker(pytest.mark.xdist_group("small_book"))
+        for fixture, group in GROUPS.items():
+            if fixture in getattr(item, "fixturenames", ()):
+                item.add_marker(pytest.mark.xdist_group(group))
+
+
+@pytest.fixture(scope="session")
+def two_block_ranking():
+    """Sect. 9.3's ranking under the default readings."""
+    from robo.blockworld.families import parse_family
+    from robo.paper.experiments import rank
+    return rank(parse_family("two-block"))
 
 
 @pytest.fixture(scope="session")

@@ -3,7 +3,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from robo.blockworld.families import parse_family
 from robo.paper import analysis, experiments, interpretations
 from robo.paper.interpretations import (
     BY_KEY,
@@ -60,27 +59,35 @@ def test_the_grid_scores_the_paper_s_numbers_typed_here():
     assert TARGETS["two_block_realizations"].quantity == "distinct two-block realizations up to a mirror"
 
 
-def test_default_reading_matches_the_numbers_it_was_chosen_on_and_ranks_as_the_chapter_does():
+# The tests that rank the two-block family share one worker (pytest-xdist) and, in it, one ranking per
+# fingerprint (interpretations._STAGES) and the defaults' ranking (the two_block_ranking fixture).
+@pytest.mark.xdist_group("two-block")
+def test_default_reading_matches_the_numbers_it_was_chosen_on_and_ranks_as_the_chapter_does(two_block_ranking):
     values = measure(DEFAULTS)
     assert all(TARGETS[k].matches(values[k]) for k in CHOSEN_ON)
-    ours = analysis.extremes(experiments.rank(parse_family("two-block"), **settings(DEFAULTS)))
+    ours = analysis.extremes(two_block_ranking)
     assert {target: values[target] for target in TWO_BLOCK.values()} == {t: ours[k] for k, t in TWO_BLOCK.items()}
     assert values["two_block_realizations"] <= values["two_block_distinct"]
 
 
+@pytest.mark.xdist_group("two-block")
 def test_combinations_that_coincide_share_their_rankings(monkeypatch):
-    ranked = []
-    table = experiments.Trained.table
+    ranked, counted = [], []
+    table, counts = experiments.Trained.table, experiments.realization_counts
     monkeypatch.setattr(experiments.Trained, "table", lambda self: ranked.append(self.name) or table(self))
-    monkeypatch.setattr(interpretations, "_STAGES", interpretations._Stages())
+    monkeypatch.setattr(experiments, "realization_counts", lambda R: counted.append(R) or counts(R))
     same = [DEFAULTS, {**DEFAULTS, "estimate": "all"}, {**DEFAULTS, "ties": "value-iteration"}]
     grid = score(same)
-    assert sorted(ranked) == ["one-block", "two-block"]
+    # at most once each (none if an earlier test of this worker ranked the defaults): they share every one
+    assert len(ranked) == len(set(ranked)) <= 2 and len(counted) <= 1
     alone = measure(DEFAULTS)
     assert all(row_of(grid, reading)[key] == value for reading in same for key, value in alone.items())
-    assert len(interpretations._STAGES.counts) == 1  # one count of the two-block realizations: the same S_E and P
+    fresh = interpretations._Stages()  # and without what this worker computed before, the same numbers
+    assert all(fresh.realization_counts(settings(r)) == (alone["two_block_distinct"], alone["two_block_realizations"])
+               for r in same)
 
 
+@pytest.mark.xdist_group("two-block")
 def test_literal_reading_does_not():
     table = score([DEFAULTS, LITERAL])
     assert list(table.default) == [True, False] and table.matches.iloc[1] < table.matches.iloc[0]

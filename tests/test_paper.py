@@ -52,6 +52,6 @@ def test_one_block_utility_is_symmetric_without_using_symmetry():
         assert np.allclose(image, grid, atol=1e-9)
 
 
-def test_the_best_two_block_world_has_126_states_sect_9_3():
-    two = rank(parse_family("two-block"))
+def test_the_best_two_block_world_has_126_states_sect_9_3(two_block_ranking):
+    two = two_block_ranking
     assert int(two.n_states.iloc[0]) == 126
