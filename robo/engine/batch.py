@@ -360,18 +360,19 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     per_world = max(1, policies.shape[0] * int(realizations.n_states.max(initial=1)))
     chunk_worlds = max(1, min(chunk_worlds, CHUNK_ELEMENTS // per_world))
     chunks = [worlds[i:i + chunk_worlds] for i in range(0, worlds.size, chunk_worlds)]
-    solve = {"low-rank": _cross_chunk_serial, "dense": _dense_chunk, "sparse": _sparse_chunk,
-             "iterative": lambda *args: _iterative_chunk(*args, tolerance), "compiled": _compiled_chunk}[method]
+    if method == "compiled":
+        from robo.engine import kernel  # numba compiles (or loads its cache) on first use only
+        prepared = kernel.Prepared(rows, ids)  # once for every chunk
+
+        def solve(rows, ids, realizations, chunk, gamma):
+            return kernel.cross_chunk(prepared, realizations, chunk, gamma)
+    else:
+        solve = {"low-rank": _cross_chunk_serial, "dense": _dense_chunk, "sparse": _sparse_chunk,
+                 "iterative": lambda *args: _iterative_chunk(*args, tolerance)}[method]
     # threadpool_limits sets a process-wide count, so it is held around the whole pool
     with threadpool_limits(1), ThreadPoolExecutor(workers or os.cpu_count() or 1) as pool:
         parts = list(pool.map(lambda ch: solve(rows, ids, realizations, ch, gamma), chunks))
     return np.concatenate(parts, 1) if parts else np.empty((policies.shape[0], 0))
-
-
-def _compiled_chunk(rows, ids, realizations: Realizations, chunk, gamma):
-    """``method="compiled"``: the low-rank updates in one compiled call per chunk (:mod:`robo.engine.kernel`)."""
-    from robo.engine import kernel  # numba compiles (or loads its cache) on first use only
-    return kernel.cross_chunk(rows, ids, realizations, chunk, gamma)
 
 
 def _dense_chunk(rows, ids, realizations: Realizations, chunk, gamma):

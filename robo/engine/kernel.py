@@ -1,26 +1,34 @@
 """The compiled cross-evaluation kernel: every pair of a chunk of worlds in one call.
 
-The arithmetic is that of :func:`robo.engine.batch._cross_chunk_serial` (Woodbury
-updates against a reference policy per world, see the comment above
-``BUCKETS`` in :mod:`robo.engine.batch`), compiled with numba so that nothing runs
-in Python per world or per pair, and without the GIL, so that threads run in
-parallel. Per world:
+The arithmetic is that of :func:`robo.engine.batch._cross_chunk_serial` (Woodbury updates against a
+reference policy per world; see the comment above ``BUCKETS`` in :mod:`robo.engine.batch`), compiled
+with numba so that nothing runs in Python per world or per pair, and without the GIL, so that
+threads run in parallel. Per world of ``n`` states:
 
-1. the reference row of each state (the most common row held, the smallest
-   row id among equals, as :func:`robo.engine.batch._mode`);
-2. ``M = (I - gamma P_0)^-1`` by LU with partial pivoting, ``v_0 = M r_0``,
-   ``c`` = the mean of M's rows, and ``G_a = P_a M`` row by row from the poses;
-3. the deviations ``q`` (a state and the row a policy holds there instead of
-   the reference): ``pm[q] = (coef P M)[s]``, ``dr[q]``, ``dv0[q]``;
-4. the pairs: each policy's deviation list; policies whose lists are equal
-   (the same restricted policy) are solved once; each distinct one gathers its
-   ``k x k`` system ``B = I - gamma (Delta M)_DD`` and its right-hand side
-   into a scratch buffer and solves it by LU with partial pivoting in place.
+1. ``M = (I - gamma P_0)^-1``, ``v_0 = M r_0``, ``c`` (the mean of M's rows) and ``c r_0``, where
+   ``P_0`` is the reference policy's (each state's most common row, :func:`references`);
+2. the deviations ``q`` (a state ``s`` and a row held there instead of the reference row, with
+   ``coef`` their difference): ``G[q] = -gamma (coef P M)[s]`` and
+   ``w[q] = gamma (coef P v_0)[s] + coef . r[:, s]``;
+3. the pairs: policy ``i`` deviates in the states ``D`` (``k`` of them, in increasing order);
+   ``B = I + G_DD`` (row ``u`` is ``G[q_u]`` at the states ``D``) and
+   ``V(pi) = c r_0 + c_D^T B^-1 w_D``. The ``(k + 1) x (k + 1)`` matrix ``[[B, w_D], [-c_D^T, 0]]``
+   is eliminated in place over its first ``k`` pivots; its last entry is then the Schur
+   complement ``c_D^T B^-1 w_D``. Policies whose restrictions to the world are equal are solved once.
 
-Every pair's arithmetic depends on its world, its own deviation list and the
-reference rows (which depend on the whole policy set) alone: loops run in a
-fixed order, with no reassociation (no ``fastmath``) and no BLAS, so the bits
-do not depend on the chunk, the thread or the other pairs.
+No pivoting is needed, and none is done. ``I - gamma P_0`` is strictly diagonally dominant by rows.
+``B`` is the ``D x D`` block of ``(I - gamma P_pi) M``, so its leading ``j x j`` minor is
+``det(I - gamma P_j) / det(I - gamma P_0)``, with ``pi_j`` the reference changed in the first ``j``
+states of ``D``; by the determinant lemma the ``j``-th pivot is ``N_ss - gamma p^T N_s``
+(``N = (I - gamma P_{j-1})^-1 >= 0``, ``s`` the state changed, ``p`` its new transition row), which
+lies in ``[(1 - gamma) N_ss, N_ss]``, so in ``[1 - gamma, 1 / (1 - gamma)]``, and every Schur
+complement is a block of ``(I - gamma P_pi) N``, whose entries are at most ``1 + 2 gamma / (1 - gamma)``
+in size.
+
+Every pair's arithmetic depends on its world, its own deviations and the reference rows (which
+depend on the whole policy set) alone: loops run in a fixed order, without reassociation and
+without BLAS, so the bits do not depend on the chunk, the thread or the other pairs. Multiply-adds
+may be fused (``fastmath={"contract"}``), which changes no order.
 """
 from __future__ import annotations
 
@@ -28,167 +36,118 @@ import numpy as np
 from numba import njit
 
 _EMPTY = -1
+_LANE = 4  # rows of the elimination are padded to a multiple of this many entries
+_FLAGS = {"contract"}
+STATS = ("systems solved", "pairs", "pair flops", "world flops", "deviations")
 
 
-@njit(cache=True, nogil=True)
-def lu_solve(B, y, k, prow):
-    """Solve ``B x = y`` for the ``k x k`` system stored row by row in ``B[:k * k]``; ``y[:k]`` becomes x.
+@njit(cache=True, nogil=True, fastmath=_FLAGS)
+def inverse(A, M):
+    """``M = A^-1`` by LU without pivoting (``A`` must have an LU factorization); ``A`` is overwritten.
 
-    Gaussian elimination with partial pivoting on the augmented system, then
-    back substitution; ``B`` is overwritten, ``prow`` (length >= k) is scratch.
-    The pivot row is copied to ``prow`` so that the row updates are plain
-    vectorizable loops, and the indices are unsigned so that numba emits no
-    negative-index wraparound (which would keep LLVM from vectorizing).
-    Returns False if a pivot is exactly zero (a singular system).
-    """
-    one = np.uint64(1)
-    k = np.uint64(k)
-    for j in range(k):
-        jo = j * k
-        p = j
-        big = abs(B[jo + j])
-        for i in range(j + one, k):
-            v = abs(B[i * k + j])
-            if v > big:
-                big = v
-                p = i
-        if big == 0.0:
-            return False
-        if p != j:
-            po = p * k
-            for t in range(j, k):
-                tmp = B[jo + t]
-                B[jo + t] = B[po + t]
-                B[po + t] = tmp
-            tmp = y[j]
-            y[j] = y[p]
-            y[p] = tmp
-        m = k - j - one
-        for t in range(m):
-            prow[t] = B[jo + j + one + t]
-        inv = 1.0 / B[jo + j]
-        yj = y[j]
-        for i in range(j + one, k):
-            io = i * k + j
-            l = B[io] * inv
-            io += one
-            for t in range(m):
-                B[io + t] -= l * prow[t]
-            y[i] -= l * yj
-    for jj in range(k):
-        j = k - one - jj
-        jo = j * k
-        s = y[j]
-        for t in range(j + one, k):
-            s -= B[jo + t] * y[t]
-        y[j] = s / B[jo + j]
-    return True
-
-
-@njit(cache=True, nogil=True)
-def inverse(A, out, work, perm):
-    """``out = A^-1`` for a square ``A`` by LU with partial pivoting; ``A`` is overwritten by its factors.
-
-    ``work`` is a scratch vector of length >= n, ``perm`` an int vector of length >= n.
-    Rows are updated through 1-D views, so the inner loops vectorize.
+    ``2 n^3`` flops: the factors (``2/3 n^3``), ``L^-1`` row by row (``n^3/3``), then ``U^-1 L^-1``.
     """
     n = A.shape[0]
-    for i in range(n):
-        perm[i] = i
     for j in range(n):
-        p = j
-        big = abs(A[j, j])
-        for i in range(j + 1, n):
-            v = abs(A[i, j])
-            if v > big:
-                big, p = v, i
-        if big == 0.0:
-            raise ZeroDivisionError("singular system")
-        if p != j:
-            Aj, Ap = A[j], A[p]
-            for t in range(n):
-                tmp = Aj[t]
-                Aj[t] = Ap[t]
-                Ap[t] = tmp
-            tmp_i = perm[j]
-            perm[j] = perm[p]
-            perm[p] = tmp_i
-        m = n - j - 1
-        pivot_row = A[j, j + 1:]
-        for t in range(m):
-            work[t] = pivot_row[t]
         inv = 1.0 / A[j, j]
+        pivot = A[j, j + 1:]
         for i in range(j + 1, n):
-            Ai = A[i, j + 1:]
             l = A[i, j] * inv
             A[i, j] = l
             if l != 0.0:
-                for t in range(m):
-                    Ai[t] -= l * work[t]
-    # out = U^-1 L^-1 P: first L Y = P, row by row (Y[i] = P[i] - sum_{t<i} L[i, t] Y[t])
+                row = A[i, j + 1:]
+                for t in range(n - j - 1):
+                    row[t] -= l * pivot[t]
+    # M = L^-1 (unit lower triangular) in place, row i from the rows above it
     for i in range(n):
-        oi = out[i]
+        mi = M[i]
         for u in range(n):
-            oi[u] = 0.0
-        oi[perm[i]] = 1.0
+            mi[u] = 0.0
+        mi[i] = 1.0
         for t in range(i):
             l = A[i, t]
             if l != 0.0:
-                ot = out[t]
-                for u in range(n):
-                    oi[u] -= l * ot[u]
-    # then U X = Y from the bottom row up
+                mt = M[t]
+                for u in range(t + 1):
+                    mi[u] -= l * mt[u]
+    # then U M = L^-1 from the bottom row up
     for ii in range(n):
         i = n - 1 - ii
-        oi = out[i]
+        mi = M[i]
         for t in range(i + 1, n):
             u_it = A[i, t]
             if u_it != 0.0:
-                ot = out[t]
+                mt = M[t]
                 for u in range(n):
-                    oi[u] -= u_it * ot[u]
+                    mi[u] -= u_it * mt[u]
         d = 1.0 / A[i, i]
         for u in range(n):
-            oi[u] *= d
-    return out
+            mi[u] *= d
+    return M
 
 
-@njit(cache=True, nogil=True)
-def _reference(held, counts):
-    """The most common value of ``held`` (the smallest among equals); ``counts`` is zero on entry and exit."""
-    best, best_count = 0, -1
-    for h in held:
-        counts[h] += 1
-    for h in held:
-        c = counts[h]
-        if c > best_count or (c == best_count and h < best):
-            best, best_count = h, c
-    for h in held:
-        counts[h] = 0
-    return best
+@njit(cache=True, nogil=True, fastmath=_FLAGS)
+def schur(B, k, ld):
+    """Eliminate the first ``k`` pivots of the ``(k + 1) x (k + 1)`` matrix stored row by row in ``B``.
 
-
-@njit(cache=True, nogil=True)
-def prepare(rows, idsT, ref_code, counts, codes, pose_state, successor_state, weight, reward, lo, n, gamma, dedupe):
-    """Steps 1 to 5 of the module docstring for one world of ``n >= 1`` states.
-
-    ``idsT`` ``(|S|, K)`` is the transpose of the policies' row ids; ``ref_code``
-    ``(|S|,)`` caches the reference row of each state of the space (-1: not yet
-    computed), ``counts`` ``(R,)`` is zero scratch. Returns ``(pm, dr, dv0, c, cr0, start, dq, ds, same)``: policy i's deviations
-    are ``dq[start[i]:start[i + 1]]`` (indices into pm, dr, dv0) at local states
-    ``ds[...]``; ``same[i]`` is the first policy with the same list.
+    Row ``i`` starts at ``B[i * ld]`` (``ld >= k + 1``, a multiple of ``_LANE``; entries past column
+    ``k`` are zero). Returns the last entry afterwards: ``d - e^T A^-1 f`` for ``B = [[A, f], [e^T, d]]``.
+    Each row update runs over whole lanes, from the lane holding the pivot's column to ``ld``: the
+    entries left of the pivot that it also changes are never read again, and the zero padding stays
+    zero. Unsigned indices, so that numba emits no negative-index checks and the loops vectorize.
     """
+    one = np.uint64(1)
+    k = np.uint64(k)
+    ld = np.uint64(ld)
+    mask = ~np.uint64(_LANE - 1)
+    for j in range(k):
+        jo = j * ld
+        inv = 1.0 / B[jo + j]
+        a = (j + one) & mask
+        m = ld - a
+        po = jo + a
+        for i in range(j + one, k + one):
+            io = i * ld
+            l = B[io + j] * inv
+            if l != 0.0:
+                ro = io + a
+                for t in range(m):
+                    B[ro + t] -= l * B[po + t]
+    return B[k * ld + k]
+
+
+@njit(cache=True, nogil=True)
+def references(idsT, multiplicity, n_rows):
+    """The reference row of each state: the row most policies hold there, the smallest among equals.
+
+    ``idsT`` ``(|S|, K')`` holds the rows of ``K'`` distinct policies, state by state, and
+    ``multiplicity`` ``(K',)`` how many policies each stands for; shape ``(|S|,)``. The same rule as
+    :func:`robo.engine.batch._mode`.
+    """
+    n_codes, K = idsT.shape
+    counts = np.zeros(n_rows, np.int64)
+    ref = np.empty(n_codes, np.int64)
+    for code in range(n_codes):
+        held = idsT[code]
+        for i in range(K):
+            counts[held[i]] += multiplicity[i]
+        best, best_count = 0, -1
+        for i in range(K):
+            h = held[i]
+            if counts[h] > best_count or (counts[h] == best_count and h < best):
+                best, best_count = h, counts[h]
+        for i in range(K):
+            counts[held[i]] = 0
+        ref[code] = best
+    return ref
+
+
+@njit(cache=True, nogil=True, fastmath=_FLAGS)
+def _world(rows, idsT, ref, codes, pose_state, successor_state, weight, reward, lo, n, gamma, out, col, stats):
+    """Every policy's utility in one world of ``n >= 1`` states: ``out[:, col]``. See the module docstring."""
     K = idsT.shape[1]
     n_rows, n_actions = rows.shape
-    # 1. the reference row of each state: the same in every world that has the state
-    ref = np.empty(n, np.int64)
-    for s in range(n):
-        code = codes[s]
-        if ref_code[code] < 0:
-            ref_code[code] = _reference(idsT[code], counts)
-        ref[s] = ref_code[code]
-
-    # 2. the poses of each state (in pose order), P(pose | state), r, P_0, r_0
+    # the poses of each state (in pose order), P(pose | state), r, and I - gamma P_0, r_0
     n_poses = pose_state.shape[0]
     mass = np.zeros(n)
     n_of = np.zeros(n + 1, np.int64)
@@ -213,7 +172,7 @@ def prepare(rows, idsT, ref_code, counts, codes, pose_state, successor_state, we
     A0 = np.zeros((n, n))
     r0 = np.zeros(n)
     for s in range(n):
-        rho0 = rows[ref[s]]
+        rho0 = rows[ref[codes[s]]]
         for e in range(n_of[s], n_of[s + 1]):
             p = pose[e]
             for a in range(n_actions):
@@ -223,23 +182,23 @@ def prepare(rows, idsT, ref_code, counts, codes, pose_state, successor_state, we
             r0[s] += rho0[a] * r[a, s]
         A0[s, s] += 1.0
 
-    # 3. M = (I - gamma P_0)^-1, v_0 = M r_0, c = mean of M's rows, c r_0
-    M = np.empty((n, n))
-    inverse(A0, M, np.empty(n), np.empty(n, np.int64))
+    # 1. M, v_0, c, c r_0
+    M = inverse(A0, np.empty((n, n)))
     v0 = np.zeros(n)
     c = np.zeros(n)
     for s in range(n):
         acc = 0.0
+        ms = M[s]
         for t in range(n):
-            acc += M[s, t] * r0[t]
-            c[t] += M[s, t]
+            acc += ms[t] * r0[t]
+            c[t] += ms[t]
         v0[s] = acc
     cr0 = 0.0
     for t in range(n):
         c[t] /= n
         cr0 += c[t] * r0[t]
 
-    # 4. the deviations: q[s, i] numbers the distinct (state, row) pairs held instead of the reference
+    # 2. the deviations: q[s, i] numbers the distinct (state, row) pairs held instead of the reference
     q = np.empty((n, K), np.int32)
     stamp = np.full(n_rows, -1, np.int64)
     slot = np.empty(n_rows, np.int32)
@@ -249,10 +208,12 @@ def prepare(rows, idsT, ref_code, counts, codes, pose_state, successor_state, we
     k = np.zeros(K, np.int64)
     for s in range(n):
         held = idsT[codes[s]]
+        r_s = ref[codes[s]]
+        qs = q[s]
         for i in range(K):
             h = held[i]
-            if h == ref[s]:
-                q[s, i] = _EMPTY
+            if h == r_s:
+                qs[i] = _EMPTY
             else:
                 if stamp[h] != s:
                     stamp[h] = s
@@ -260,32 +221,38 @@ def prepare(rows, idsT, ref_code, counts, codes, pose_state, successor_state, we
                     dev_state[nq] = s
                     dev_row[nq] = h
                     nq += 1
-                q[s, i] = slot[h]
+                qs[i] = slot[h]
                 k[i] += 1
-    # pm[d] = (coef P M)[s], dr[d] = coef . r[:, s], dv0[d] = (coef P v_0)[s] with coef = row - reference row
-    pm = np.zeros((nq, n))
-    dr = np.zeros(nq)
-    dv0 = np.zeros(nq)
+    G = np.zeros((nq, n))
+    w = np.zeros(nq)
     coef = np.empty(n_actions)
+    pm = np.empty(n)
     for d in range(nq):
         s = dev_state[d]
-        rho, rho0 = rows[dev_row[d]], rows[ref[s]]
+        rho, rho0 = rows[dev_row[d]], rows[ref[codes[s]]]
+        dr = 0.0
         for a in range(n_actions):
             coef[a] = rho[a] - rho0[a]
-            dr[d] += coef[a] * r[a, s]
-        pmd = pm[d]
+            dr += coef[a] * r[a, s]
+        for t in range(n):
+            pm[t] = 0.0
+        dv0 = 0.0
         for e in range(n_of[s], n_of[s + 1]):
             p = pose[e]
             for a in range(n_actions):
                 f = wt[e] * coef[a]
                 if f != 0.0:
                     succ = successor_state[p, a] - lo
-                    dv0[d] += f * v0[succ]
-                    Ms = M[succ]
+                    dv0 += f * v0[succ]
+                    ms = M[succ]
                     for t in range(n):
-                        pmd[t] += f * Ms[t]
+                        pm[t] += f * ms[t]
+        gd = G[d]
+        for t in range(n):
+            gd[t] = -gamma * pm[t]
+        w[d] = gamma * dv0 + dr
 
-    # 5. each policy's deviation list (states increasing), and the policies with equal lists
+    # 3. each policy's deviations (states increasing), and the policies with equal ones
     start = np.zeros(K + 1, np.int64)
     for i in range(K):
         start[i + 1] = start[i] + k[i]
@@ -293,158 +260,131 @@ def prepare(rows, idsT, ref_code, counts, codes, pose_state, successor_state, we
     ds = np.empty(start[K], np.int32)
     pos = start[:-1].copy()
     for s in range(n):
+        qs = q[s]
         for i in range(K):
-            d = q[s, i]
+            d = qs[i]
             if d != _EMPTY:
                 dq[pos[i]] = d
                 ds[pos[i]] = s
                 pos[i] += 1
-    same = np.arange(K)  # same[i]: the first policy with i's list
-    if dedupe and K > 1:
-        size = 1
-        while size < 2 * K:
-            size *= 2
-        table = np.full(size, -1, np.int64)
-        for i in range(K):
-            h = np.uint64(k[i]) * np.uint64(0x9E3779B97F4A7C15)
-            for e in range(start[i], start[i + 1]):
-                h = (h ^ np.uint64(dq[e])) * np.uint64(0x100000001B3)
-            slot_i = np.int64(h >> np.uint64(40)) & (size - 1)
-            while True:
-                j = table[slot_i]
-                if j < 0:
-                    table[slot_i] = i
-                    break
-                if k[j] == k[i]:
-                    equal = True
-                    for e in range(k[i]):
-                        if dq[start[i] + e] != dq[start[j] + e]:
-                            equal = False
-                            break
-                    if equal:
-                        same[i] = j
+    same = np.arange(K)  # same[i]: the first policy with i's deviations
+    size = 1
+    while size < 2 * K:
+        size *= 2
+    table = np.full(size, -1, np.int64)
+    for i in range(K):
+        h = np.uint64(k[i]) * np.uint64(0x9E3779B97F4A7C15)
+        for e in range(start[i], start[i + 1]):
+            h = (h ^ np.uint64(dq[e])) * np.uint64(0x100000001B3)
+        at = np.int64(h >> np.uint64(40)) & (size - 1)
+        while True:
+            j = table[at]
+            if j < 0:
+                table[at] = i
+                break
+            if k[j] == k[i]:
+                equal = True
+                for e in range(k[i]):
+                    if dq[start[i] + e] != dq[start[j] + e]:
+                        equal = False
                         break
-                slot_i = (slot_i + 1) & (size - 1)
+                if equal:
+                    same[i] = j
+                    break
+            at = (at + 1) & (size - 1)
 
-    return pm, dr, dv0, c, cr0, start, dq, ds, same
-
-
-@njit(cache=True, nogil=True)
-def _world(rows, idsT, ref_code, counts, codes, pose_state, successor_state, weight, reward, lo, n, gamma, dedupe,
-           out, col, stats):
-    """Every policy's utility in one world: ``out[:, col]``. See the module docstring."""
-    K = idsT.shape[1]
-    if n == 0:
-        for i in range(K):
-            out[i, col] = 0.0
-        return
-    pm, dr, dv0, c, cr0, start, dq, ds, same = prepare(rows, idsT, ref_code, counts, codes, pose_state,
-                                                       successor_state, weight, reward, lo, n, gamma, dedupe)
-    nq = dr.size
-    n_poses_per_state = float(pose_count(pose_state)) / n * 2.0  # about 2 of 3 actions have a nonzero coefficient
-    # 6. the pairs: B = I - gamma (Delta M)_DD, y = dv0_D + (Delta M)_DD dr_D, B x = y
-    k = start[1:] - start[:-1]
+    # 4. the pairs: [[I + G_DD, w_D], [-c_D, 0]], eliminated over its first k pivots
     kmax = 0
     for i in range(K):
         kmax = max(kmax, k[i])
-    B = np.empty(kmax * kmax)
-    y = np.empty(kmax)
-    drD = np.empty(kmax)
-    prow = np.empty(kmax)
-    cols = np.empty(kmax, np.uint64)
-    pmf = pm.ravel()
-    nn = np.uint64(n)
+    B = np.empty((kmax + _LANE) * (kmax + _LANE))
+    Gf = G.ravel()
     solved = 0
+    flops = 0.0
     for i in range(K):
         if same[i] != i:
             out[i, col] = out[same[i], col]
             continue
-        kk = np.uint64(k[i])
+        kk = k[i]
+        ld = (kk + _LANE) // _LANE * _LANE  # >= kk + 1
         o = start[i]
         for u in range(kk):
-            drD[u] = dr[dq[o + u]]
-            cols[u] = np.uint64(ds[o + u])
-        for u in range(kk):
             d = dq[o + u]
-            ro = np.uint64(d) * nn
-            acc = dv0[d]
-            bo = u * kk
+            go = d * n
+            bo = u * ld
             for t in range(kk):
-                b = pmf[ro + cols[t]]
-                acc += b * drD[t]
-                B[bo + t] = -gamma * b
+                B[bo + t] = Gf[go + ds[o + t]]
             B[bo + u] += 1.0
-            y[u] = acc
-        if not lu_solve(B, y, kk, prow):
-            raise ZeroDivisionError("singular Woodbury system")
-        total = cr0
-        for u in range(kk):
-            total += c[ds[o + u]] * drD[u]
-        acc = 0.0
-        for u in range(kk):
-            acc += c[ds[o + u]] * y[u]
-        out[i, col] = total + gamma * acc
+            B[bo + kk] = w[d]
+            for t in range(kk + 1, ld):
+                B[bo + t] = 0.0
+        bo = kk * ld
+        for t in range(kk):
+            B[bo + t] = -c[ds[o + t]]
+        for t in range(kk, ld):
+            B[bo + t] = 0.0
+        out[i, col] = cr0 + schur(B, kk, ld)
         solved += 1
         fk = float(kk)
-        stats[2] += 2.0 / 3.0 * fk * fk * fk + 2.0 * fk * fk  # LU and the two triangular sweeps
-        stats[3] += 3.0 * fk * fk + 4.0 * fk  # gathering B and y, and the mean
+        flops += fk * (fk + 1.0) * (2.0 * fk + 1.0) / 3.0 + fk * (fk + 1.0) / 2.0
     stats[0] += solved
     stats[1] += K
+    stats[2] += flops
     fn = float(n)
-    # the inverse (LU, then L and U solves with n right-hand sides), v_0, c, and the deviations' rows
-    stats[4] += 2.0 / 3.0 * fn * fn * fn + 2.0 * fn * fn * fn + 3.0 * fn * fn + 2.0 * fn * nq * n_poses_per_state
-    stats[5] += nq
+    # the inverse, v_0 and c, and the deviations' rows (2 flops per successor, action and state)
+    stats[3] += 2.0 * fn * fn * fn + 4.0 * fn * fn + 2.0 * fn * nq * (n_of[n] / fn) * n_actions
+    stats[4] += nq
 
 
 @njit(cache=True, nogil=True)
-def cross_worlds(rows, ids, chunk, offsets, states, pose_state, successor_state, weight, reward, gamma, dedupe, out, stats):
+def cross_worlds(rows, idsT, ref, chunk, offsets, states, pose_state, successor_state, weight, reward, gamma, out,
+                 stats):
     """``out[:, j]`` = every policy's utility in world ``chunk[j]``: the whole chunk in one call.
 
-    ``rows`` ``(R, A)`` and ``ids`` ``(K, |S|)`` are the policies as
-    :func:`robo.engine.batch.distinct_rows` numbers them; the other arrays are those
-    of :class:`robo.blockworld.realization.Realizations`. ``stats`` (float64, 6) accumulates
-    the systems solved, the pairs, the flops of their LU solves, of gathering
-    them, of the per-world precomputation (a model, see :data:`STATS`), and the
-    deviations stored.
+    ``rows`` ``(R, A)`` are the distinct rows, ``idsT`` ``(|S|, K)`` the row each policy holds in each
+    state, ``ref`` ``(|S|,)`` each state's reference row; the other arrays are those of
+    :class:`robo.blockworld.realization.Realizations`. ``stats`` (float64, see :data:`STATS`)
+    accumulates the systems solved, the pairs and the flops done for them and for the worlds.
     """
-    K, n_codes = ids.shape
-    idsT = np.empty((n_codes, K), np.int32)
-    for i in range(K):
-        for code in range(n_codes):
-            idsT[code, i] = ids[i, code]
-    ref_code = np.full(n_codes, -1, np.int64)
-    counts = np.zeros(rows.shape[0], np.int64)
+    K = idsT.shape[1]
     for j in range(chunk.size):
         w = chunk[j]
         lo = offsets[w]
         n = offsets[w + 1] - lo
-        _world(rows, idsT, ref_code, counts, states[lo:lo + n], pose_state[w], successor_state[w], weight[w],
-               reward[w], lo, n, gamma, dedupe, out, j, stats)
+        if n == 0:
+            for i in range(K):
+                out[i, j] = 0.0
+            continue
+        _world(rows, idsT, ref, states[lo:lo + n], pose_state[w], successor_state[w], weight[w], reward[w], lo, n,
+               gamma, out, j, stats)
 
 
-STATS = ("systems solved", "pairs", "LU flops", "gather flops", "world flops", "deviations")
+class Prepared:
+    """The policies as the kernel reads them, computed once for every chunk of a call.
+
+    ``ref`` is each state's reference row over all ``K`` policies (so it is the same whatever the
+    chunk), ``idsT`` ``(|S|, K')`` the row ids of the ``K'`` distinct policies, state by state, and
+    ``policy`` ``(K,)`` which distinct policy each policy is.
+    """
+
+    def __init__(self, rows, ids):
+        self.rows = np.ascontiguousarray(rows, np.float64)
+        distinct, policy, multiplicity = np.unique(np.asarray(ids, np.int32), axis=0, return_inverse=True,
+                                                   return_counts=True)
+        self.idsT = np.ascontiguousarray(distinct.T)
+        self.policy = policy.ravel()
+        self.ref = references(self.idsT, multiplicity.astype(np.int64), max(self.rows.shape[0], 1))
 
 
-@njit(cache=True, nogil=True)
-def pose_count(pose_state):
-    c = 0
-    for g in pose_state:
-        if g >= 0:
-            c += 1
-    return c
-
-
-def cross_chunk(rows, ids, realizations, chunk, gamma, dedupe=True, stats=None):
-    """``U[:, chunk]`` by the compiled kernel, shape ``(K, len(chunk))``."""
+def cross_chunk(prepared: Prepared, realizations, chunk, gamma, stats=None):
+    """``U[:, chunk]`` by the compiled kernel, shape ``(K, len(chunk))``; ``stats`` as :func:`cross_worlds`."""
     R = realizations
     chunk = np.ascontiguousarray(chunk, np.int64)
-    out = np.empty((ids.shape[0], chunk.size))
-    if out.size == 0:
-        return out
-    stats = np.zeros(len(STATS)) if stats is None else stats
-    cross_worlds(np.ascontiguousarray(rows, np.float64), np.ascontiguousarray(ids, np.int32), chunk,
-                 np.ascontiguousarray(R.offsets, np.int64), np.ascontiguousarray(R.states, np.int64),
-                 np.ascontiguousarray(R.pose_state, np.int64), np.ascontiguousarray(R.successor_state, np.int64),
-                 np.ascontiguousarray(R.weight, np.float64), np.ascontiguousarray(R.reward, np.float64),
-                 float(gamma), bool(dedupe), out, stats)
-    return out
+    out = np.empty((prepared.idsT.shape[1], chunk.size))
+    if out.size:
+        cross_worlds(prepared.rows, prepared.idsT, prepared.ref, chunk, np.ascontiguousarray(R.offsets, np.int64),
+                     np.ascontiguousarray(R.states, np.int64), np.ascontiguousarray(R.pose_state, np.int64),
+                     np.ascontiguousarray(R.successor_state, np.int64), np.ascontiguousarray(R.weight, np.float64),
+                     np.ascontiguousarray(R.reward, np.float64), float(gamma), out,
+                     np.zeros(len(STATS)) if stats is None else stats)
+    return out[prepared.policy]
