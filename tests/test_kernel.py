@@ -1,11 +1,16 @@
 """The compiled cross-evaluation kernel (method="compiled") gives the numbers of the other exact methods."""
+import json
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from robo.engine import batch, kernel
 from robo.blockworld.extension import SIMILAR
 from robo.blockworld.families import parse_family
 from robo.blockworld.realization import observe
+from robo.engine import batch, distributed, kernel
+from robo.engine.distributed import Engine
 
 EXACT = 1e-12
 
@@ -62,7 +67,7 @@ def test_random_three_block_worlds(three_block):
 def test_similarity_extension_many_distinct_rows():
     policies, R = trained(parse_family("random:2:16:3").worlds, SIMILAR)
     rows, _ = batch.distinct_rows(policies)
-    assert len(rows) > 64  # the counting path of the reference rows is not the only one exercised
+    assert len(rows) > 64  # many rows per state: the reference count is not limited to a few
     rng = np.random.default_rng(11)
     noisy = rng.dirichlet(np.ones(3), policies.shape[:2])
     mix = np.where(rng.random(policies.shape[:2])[..., None] < 0.3, noisy, policies)
@@ -78,33 +83,32 @@ def test_chunking_and_threads_give_identical_bits(two_block_sample):
     # a column on its own, through cross_chunk as the distributed path calls it
     rows, ids = batch.distinct_rows(policies)
     for j in (0, 13, len(R) - 1):
-        alone = kernel.cross_chunk(rows, ids, R.subset([j]), np.arange(1), batch.GAMMA)
+        alone = batch.cross_chunk(rows, ids, R.subset([j]), np.arange(1), batch.GAMMA, "compiled")
         assert np.array_equal(alone[:, 0], a[:, j])
 
 
-def test_duplicate_policies_are_solved_once_with_the_same_bits(two_block_sample):
+def test_equal_policies_are_solved_once_with_the_same_bits(two_block_sample):
     policies, R = two_block_sample
     doubled = np.concatenate([policies, policies[::-1]])
-    rows, ids = batch.distinct_rows(doubled)
     stats = np.zeros(len(kernel.STATS))
-    U = kernel.cross_chunk(rows, ids, R, np.arange(len(R)), batch.GAMMA, stats=stats)
-    plain = kernel.cross_chunk(rows, ids, R, np.arange(len(R)), batch.GAMMA, dedupe=False)
-    assert np.array_equal(U, plain)
-    assert np.array_equal(U[:len(policies)], U[len(policies):][::-1])
-    k0 = (U.shape[0] * U.shape[1])  # pairs; at most half of them are solved
-    assert stats[0] <= k0 // 2
+    rows, ids = batch.distinct_rows(doubled)
+    U = kernel.cross_chunk(kernel.Prepared(rows, ids), R, np.arange(len(R)), batch.GAMMA, stats=stats)
+    # doubling every policy keeps each state's most common row, so the references and the bits stay
+    single = batch.cross_utilities(policies, R, method="compiled")
+    assert np.array_equal(U[:len(policies)], single) and np.array_equal(U[len(policies):], single[::-1])
+    assert stats[1] == len(policies) * len(R)  # the pairs the kernel saw: each distinct policy once per world
+    assert stats[0] <= stats[1]  # and it solved no more systems than that
 
 
 def test_pairs_with_no_deviation_single_world_single_policy(one_block):
     policies, R = one_block
-    # a single policy: it is its own reference everywhere, so every pair has k = 0
-    one = policies[:1]
+    one = policies[:1]  # a single policy is its own reference everywhere: every pair has k = 0
     agree(one, R)
-    # the same policy twice, and a single world
     agree(np.concatenate([one, one]), R, worlds=[5])
     u = batch.cross_utilities(policies, R, method="compiled", worlds=[3])
     assert u.shape == (len(policies), 1)
     assert np.abs(u - batch.cross_utilities(policies, R, method="low-rank", worlds=[3])).max() < EXACT
+    assert batch.cross_utilities(policies[:0], R, method="compiled").shape == (0, len(R))
 
 
 def test_other_gamma(two_block_sample):
@@ -115,20 +119,72 @@ def test_other_gamma(two_block_sample):
         assert np.abs(fast - dense).max() < EXACT / (1 - gamma)
 
 
-def test_lu_solve_matches_numpy():
+def test_schur_and_inverse_match_numpy():
     rng = np.random.default_rng(2)
-    for k in (1, 2, 5, 17, 40):
-        A = rng.standard_normal((k, k))
-        b = rng.standard_normal(k)
-        y = b.copy()
-        assert kernel.lu_solve(A.ravel().copy(), y, k, np.empty(k))
-        assert np.allclose(y, np.linalg.solve(A, b), rtol=1e-10, atol=1e-12)
-    assert not kernel.lu_solve(np.zeros(4), np.ones(2), 2, np.empty(2))
+    for k in (0, 1, 2, 5, 17, 40):
+        A = np.eye(k) + 0.3 * rng.standard_normal((k, k)) / max(k, 1) ** 0.5
+        f, e, d = rng.standard_normal(k), rng.standard_normal(k), rng.standard_normal()
+        ld = (k + kernel._LANE) // kernel._LANE * kernel._LANE
+        B = np.zeros((k + 1, ld))
+        B[:k, :k], B[:k, k], B[k, :k], B[k, k] = A, f, e, d
+        expected = d - e @ np.linalg.solve(A, f) if k else d
+        assert kernel.schur(B.ravel(), k, ld) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    P = rng.dirichlet(np.ones(30), 30)
+    A = np.eye(30) - 0.95 * P  # diagonally dominant by rows, as every I - gamma P_0
+    assert np.abs(kernel.inverse(A.copy(), np.empty_like(A)) - np.linalg.inv(A)).max() < 1e-12
 
 
-def test_inverse_matches_numpy():
-    rng = np.random.default_rng(3)
-    A = np.eye(30) - 0.95 * rng.dirichlet(np.ones(30), 30)
-    out = np.empty_like(A)
-    kernel.inverse(A.copy(), out, np.empty(30), np.empty(30, np.int64))
-    assert np.abs(out - np.linalg.inv(A)).max() < 1e-12
+def lu_pivots(B):
+    """The pivots of Gaussian elimination without row exchanges."""
+    B = B.copy()
+    pivots = []
+    for j in range(len(B)):
+        pivots.append(B[j, j])
+        B[j + 1:] -= np.outer(B[j + 1:, j] / B[j, j], B[j])
+    return np.array(pivots)
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(2, 12), seed=st.integers(0, 2 ** 32 - 1), gamma=st.sampled_from([0.5, 0.95, 0.999]))
+def test_the_woodbury_systems_need_no_pivoting(n, seed, gamma):
+    """Every pivot of B = I - gamma (Delta P M)_DD lies in [1 - gamma, 1 / (1 - gamma)] (the module docstring)."""
+    rng = np.random.default_rng(seed)
+    n_actions = 3
+    P = rng.dirichlet(np.full(n, 0.3), (n_actions, n))  # (A, n, n), some rows nearly deterministic
+    ref = rng.dirichlet(np.ones(n_actions), n)
+    pi = np.where(rng.random((n, 1)) < 0.5, rng.dirichlet(np.full(n_actions, 0.2), n), ref)
+    D = np.flatnonzero(np.abs(pi - ref).sum(1) > 0)
+    M = np.linalg.inv(np.eye(n) - gamma * np.einsum("sa,ast->st", ref, P))
+    delta = np.einsum("sa,ast->st", pi - ref, P)
+    B = np.eye(D.size) - gamma * (delta @ M)[np.ix_(D, D)]
+    pivots = lu_pivots(B)
+    assert np.all(pivots >= (1 - gamma) * (1 - 1e-9)) and np.all(pivots <= 1 / (1 - gamma) * (1 + 1e-9))
+
+
+def test_auto_takes_the_kernel_for_large_calls_only():
+    assert batch.resolve_method("auto", batch.COMPILED_PAIRS) == "compiled"
+    assert batch.resolve_method("auto", batch.COMPILED_PAIRS - 1) == "low-rank"
+    assert batch.resolve_method("dense", 10 ** 9) == "dense"
+    with pytest.raises(ValueError, match="method"):
+        batch.resolve_method("magic", 1)
+    with pytest.raises(ValueError, match="method"):
+        batch.cross_chunk(np.eye(3), np.zeros((1, 4), np.int32), None, [], batch.GAMMA, "dense")
+
+
+def test_a_run_in_chunks_uses_the_kernel_as_the_single_process_path_does(monkeypatch, tmp_path):
+    monkeypatch.setattr(batch, "COMPILED_PAIRS", 1)  # so that a small family takes the kernel
+    family = parse_family("random:2:30:5")
+    u, n = batch.generalization_utilities(family.worlds)
+    res = distributed.generalization_utilities(family.worlds, engine=Engine("synchronous", chunk_worlds=7,
+                                                                            run_dir=tmp_path, progress=False))
+    assert np.array_equal(res.utility, u) and np.array_equal(res.n_states, n)
+    assert json.loads((tmp_path / "run.json").read_text())["settings"]["method"] == "compiled"
+    monkeypatch.setattr(batch, "COMPILED_PAIRS", 10 ** 9)
+    low, _ = batch.generalization_utilities(family.worlds)
+    assert np.abs(low - u).max() < EXACT
+
+
+def test_the_fingerprint_names_the_compiler():
+    from importlib.metadata import version
+    f = distributed.fingerprint()
+    assert f["numba"] == version("numba") and f["llvmlite"] == version("llvmlite")

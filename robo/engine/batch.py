@@ -323,13 +323,27 @@ class _PoseModel:
         return np.bincount(idx, weights=weights, minlength=n * n).reshape(n, n)
 
 
-METHODS = ("low-rank", "dense", "sparse", "iterative", "compiled")
+METHODS = ("auto", "compiled", "low-rank", "dense", "sparse", "iterative")
+COMPILED_PAIRS = 10_000  # "auto" takes the compiled kernel from this many pairs in one call on
 CHUNK_ELEMENTS = 2 ** 23  # bound on K x (states of a chunk's worlds): bounds the temporaries per thread
 ITERATIVE_TOLERANCE = 1e-6
 
 
+def resolve_method(method: str, n_pairs: int) -> str:
+    """The method that ``method`` names for a call of ``n_pairs`` pairs: ``"auto"`` is ``"compiled"`` from
+    :data:`COMPILED_PAIRS` pairs on, else ``"low-rank"``; any other method is itself.
+
+    The compiled kernel costs each process about a second before its first pair (importing numba and
+    loading the compiled code), which low-rank spends on about that many pairs; the benchmarks measure both.
+    """
+    check_choice("method", method, METHODS)
+    if method != "auto":
+        return method
+    return "compiled" if n_pairs >= COMPILED_PAIRS else "low-rank"
+
+
 def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, worlds=None,
-                    chunk_worlds: int = 32, workers: int | None = None, method: str = "low-rank",
+                    chunk_worlds: int = 32, workers: int | None = None, method: str = "auto",
                     tolerance: float = ITERATIVE_TOLERANCE) -> np.ndarray:
     """``U[i, j] = V_j(policies[i])`` for policies ``(K, |S|, A)`` on the state action space.
 
@@ -339,8 +353,14 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     per core). ``method`` says how each pair's ``(I - gamma P_pi) v = r_pi`` is
     solved; all but the last are exact, and the benchmarks chose the default:
 
-    - ``"low-rank"`` (default): k x k Woodbury updates against a reference
-      policy per world (see above), the fastest;
+    - ``"auto"`` (default): ``"compiled"`` for calls of at least
+      :data:`COMPILED_PAIRS` pairs, else ``"low-rank"`` (:func:`resolve_method`);
+    - ``"compiled"``: the low-rank updates compiled with numba
+      (:mod:`robo.engine.kernel`): a chunk of worlds in one call without the GIL,
+      equal restricted policies solved once; the fastest, once loaded. Its first
+      use in an environment compiles it (kept on disk);
+    - ``"low-rank"``: k x k Woodbury updates against a reference policy per world
+      (see above), in numpy;
     - ``"dense"``: per world, batched ``numpy.linalg.solve`` of the stacked
       ``(K, n, n)`` systems;
     - ``"sparse"``: per world, one SuperLU factorization of the block diagonal
@@ -348,6 +368,9 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     - ``"iterative"``: batched fixed-point evaluation ``v <- r_pi + gamma P_pi v``
       on the sparse union of the chunk's worlds, stopped by McQueen's bounds
       once every utility is within ``tolerance`` of its exact value.
+
+    The exact methods agree to about 1e-13; each gives the same bits whatever the
+    chunking and the threads.
     """
     gamma = check_gamma(gamma)
     check_choice("method", method, METHODS)
@@ -355,13 +378,14 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
         raise ValueError(f"tolerance must be positive, got {tolerance!r}")
     policies = np.asarray(policies, float)
     worlds = np.arange(len(realizations)) if worlds is None else np.asarray(worlds, np.int64)
+    method = resolve_method(method, policies.shape[0] * worlds.size)
     rows, ids = distinct_rows(policies)
     # a chunk's working set grows with K x its states: fewer worlds per chunk for many policies
     per_world = max(1, policies.shape[0] * int(realizations.n_states.max(initial=1)))
     chunk_worlds = max(1, min(chunk_worlds, CHUNK_ELEMENTS // per_world))
     chunks = [worlds[i:i + chunk_worlds] for i in range(0, worlds.size, chunk_worlds)]
     if method == "compiled":
-        from robo.engine import kernel  # numba compiles (or loads its cache) on first use only
+        from robo.engine import kernel  # numba loads (or compiles) the kernel on first use only
         prepared = kernel.Prepared(rows, ids)  # once for every chunk
 
         def solve(rows, ids, realizations, chunk, gamma):
@@ -452,19 +476,29 @@ def _iterative_chunk(rows, ids, realizations: Realizations, chunk, gamma, tolera
     return out
 
 
-def cross_chunk(rows, ids, realizations: Realizations, chunk, gamma: float = GAMMA) -> np.ndarray:
+CHUNK_METHODS = ("compiled", "low-rank")
+
+
+def cross_chunk(rows, ids, realizations: Realizations, chunk, gamma: float = GAMMA,
+                method: str = "low-rank") -> np.ndarray:
     """``U[:, chunk]``: the work of one chunk of :func:`cross_utilities`, shape ``(K, len(chunk))``.
 
     The policies come as :func:`distinct_rows`: ``rows`` ``(R, A)`` and
     ``ids`` ``(K, |S|)``; ``chunk`` indexes the members of ``realizations``.
+    ``method`` is ``"compiled"`` or ``"low-rank"``, as in :func:`cross_utilities`.
 
     Every pair's arithmetic depends on that pair (and the whole policy set, which
     picks the reference rows) alone, never on the chunk or the thread, so any
     chunking gives the same bits. BLAS and LAPACK run on one thread here for that
     reason: their threaded kernels may sum in another order.
     """
+    check_choice("method", method, CHUNK_METHODS)
+    chunk = np.asarray(chunk, np.int64)
+    if method == "compiled":
+        from robo.engine import kernel
+        return kernel.cross_chunk(kernel.Prepared(rows, ids), realizations, chunk, check_gamma(gamma))
     with threadpool_limits(1):
-        return _cross_chunk_serial(rows, ids, realizations, np.asarray(chunk, np.int64), gamma)
+        return _cross_chunk_serial(rows, ids, realizations, chunk, gamma)
 
 
 def _cross_chunk_serial(rows, ids, realizations: Realizations, chunk, gamma):
@@ -592,10 +626,14 @@ CLASS_CHUNK = 4096  # worlds evaluated in per call of cross_utilities, to bound 
 
 
 def _family_columns(policies, realizations: Realizations, gamma: float, workers):
-    """The column blocks of ``U`` (policies, every member), a slice of members at a time."""
+    """The column blocks of ``U`` (policies, every member), a slice of members at a time.
+
+    The method is chosen once for the whole table, so every block is computed alike.
+    """
+    method = resolve_method("auto", len(policies) * len(realizations))
     for lo in range(0, len(realizations), CLASS_CHUNK):
         block = np.arange(lo, min(lo + CLASS_CHUNK, len(realizations)))
-        yield cross_utilities(policies, realizations, gamma, worlds=block, workers=workers)
+        yield cross_utilities(policies, realizations, gamma, worlds=block, workers=workers, method=method)
 
 
 def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOptions(),

@@ -15,7 +15,7 @@ same, bit for bit, whatever the scheduler and the chunking, and equal those of
 
 A run lives in a directory keyed by everything that decides its numbers: the
 worlds, the simulator and reward options, gamma, the tie rule, the chunking, a
-hash of the library's code and the numpy and scipy versions. A different
+hash of the library's code and the versions of numpy, scipy, numba and llvmlite. A different
 setting never reuses another run's chunks. Layout::
 
     run.json              the settings (the key's preimage) and the chunk layout
@@ -137,20 +137,30 @@ class Result:
 
 def fingerprint() -> dict:
     """What must match between the driver and every worker for their numbers to agree."""
-    return {"code": code_hash(), "numpy": np.__version__, "scipy": scipy.__version__}
+    return {"code": code_hash(), **_versions()}
+
+
+def _versions() -> dict:
+    """The versions of the libraries that compute the numbers: numpy and scipy, and numba and llvmlite, which
+    compile the kernel (:mod:`robo.engine.kernel`); read from the installed metadata, so numba is not imported."""
+    from importlib.metadata import version
+    return {"numpy": np.__version__, "scipy": scipy.__version__, "numba": version("numba"),
+            "llvmlite": version("llvmlite")}
 
 
 def evaluate_chunk(rows: np.ndarray, ids: np.ndarray, worlds: Sequence[World], options: SimulatorOptions,
-                   reward: RewardFunction, gamma: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """One task: observe ``worlds`` and evaluate every policy in them.
+                   reward: RewardFunction, gamma: float,
+                   method: str = "low-rank") -> tuple[np.ndarray, np.ndarray, float]:
+    """One task: observe ``worlds`` and evaluate every policy in them, by ``method``.
 
     The policies are given as distinct rows ``rows`` ``(R, A)`` and the row
-    each policy holds in each state, ``ids`` ``(K, |S|)``. Returns ``U``
-    ``(K, len(worlds))``, the worlds' |S_E| and the seconds it took.
+    each policy holds in each state, ``ids`` ``(K, |S|)``; ``method`` as in
+    :func:`robo.engine.batch.cross_chunk`. Returns ``U`` ``(K, len(worlds))``,
+    the worlds' |S_E| and the seconds it took.
     """
     start = time.perf_counter()
     realizations = observe(worlds, options, reward)
-    U = batch.cross_chunk(rows, ids, realizations, np.arange(len(worlds)), gamma)
+    U = batch.cross_chunk(rows, ids, realizations, np.arange(len(worlds)), gamma, method)
     return U, realizations.n_states.copy(), time.perf_counter() - start
 
 
@@ -205,7 +215,7 @@ def _settings(settings: dict, worlds, evaluated, options, reward, gamma, engine)
     return {**settings, "worlds": len(worlds), "worlds_sha256": hashlib.sha256(cells).hexdigest(),
             "evaluated": len(evaluated), "options": dataclasses.asdict(options),
             "reward": dataclasses.asdict(reward), "gamma": gamma, "chunk_worlds": int(engine.chunk_worlds),
-            "code": code_hash(), "robo": __version__, "numpy": np.__version__, "scipy": scipy.__version__}
+            "code": code_hash(), "robo": __version__, **_versions()}
 
 
 def run_key(settings: dict) -> str:
@@ -317,7 +327,9 @@ def _unreadable(path: Path, error: Exception) -> None:
 def _run(settings, policies, n_policies, evaluated, weight, options, reward, gamma, engine: Engine, worlds):
     """Evaluate the policies in every evaluated world, in chunks; the weighted means ``(K,)`` and |S_E| ``(C,)``."""
     start = time.perf_counter()
-    settings = _settings(settings, worlds, evaluated, options, reward, gamma, engine)
+    # the method is the run's, chosen as the single-process path chooses it, so that both give the same bits
+    method = batch.resolve_method("auto", n_policies * len(evaluated))
+    settings = _settings({**settings, "method": method}, worlds, evaluated, options, reward, gamma, engine)
     run_dir = Path(engine.run_dir) if engine.run_dir is not None else paths.runs() / run_key(settings)
     size = engine.chunk_worlds
     bounds = [(lo, min(lo + size, len(evaluated))) for lo in range(0, len(evaluated), size)]
@@ -345,7 +357,7 @@ def _run(settings, policies, n_policies, evaluated, weight, options, reward, gam
             from tqdm import tqdm
             with tqdm(total=len(bounds), initial=reused, unit="chunk", desc="chunks", file=sys.stderr,
                       disable=not engine.progress, mininterval=0.5 if sys.stderr.isatty() else 10) as bar:
-                _execute(client, tasks, (rows, ids, options, reward, gamma), save, bar.update)
+                _execute(client, tasks, (rows, ids, options, reward, gamma, method), save, bar.update)
 
         n_states = []
 
@@ -363,10 +375,10 @@ def _run(settings, policies, n_policies, evaluated, weight, options, reward, gam
 
 def _execute(client, tasks: dict, shared: tuple, save, advance) -> None:
     """Run ``evaluate_chunk`` on every task, calling ``save(i, ...)`` as each one finishes."""
-    rows, ids, options, reward, gamma = shared
+    rows, ids, options, reward, gamma, method = shared
     if client is None:
         for i, worlds in tasks.items():
-            save(i, *evaluate_chunk(rows, ids, worlds, options, reward, gamma))
+            save(i, *evaluate_chunk(rows, ids, worlds, options, reward, gamma, method))
             advance()
         return
     from dask.distributed import as_completed
@@ -377,7 +389,7 @@ def _execute(client, tasks: dict, shared: tuple, save, advance) -> None:
 
     def submit(item):
         i, worlds = item
-        f = client.submit(evaluate_chunk, rows_f, ids_f, worlds, options, reward, gamma, pure=False)
+        f = client.submit(evaluate_chunk, rows_f, ids_f, worlds, options, reward, gamma, method, pure=False)
         index[f] = i
         return f
 
@@ -427,5 +439,5 @@ def _scheduler(engine: Engine | None):
 
 def _check_workers(client, where: str) -> None:
     if any(f != fingerprint() for f in client.run(fingerprint).values()):
-        raise ValueError(f"the Dask workers at {where} run other code (robo, numpy or scipy) than this "
-                         "process: install the same versions on them")
+        raise ValueError(f"the Dask workers at {where} run other code (robo, numpy, scipy, numba or llvmlite) "
+                         "than this process: install the same versions on them")

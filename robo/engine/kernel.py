@@ -52,12 +52,12 @@ def inverse(A, M):
         inv = 1.0 / A[j, j]
         pivot = A[j, j + 1:]
         for i in range(j + 1, n):
-            l = A[i, j] * inv
-            A[i, j] = l
-            if l != 0.0:
+            f = A[i, j] * inv
+            A[i, j] = f
+            if f != 0.0:
                 row = A[i, j + 1:]
                 for t in range(n - j - 1):
-                    row[t] -= l * pivot[t]
+                    row[t] -= f * pivot[t]
     # M = L^-1 (unit lower triangular) in place, row i from the rows above it
     for i in range(n):
         mi = M[i]
@@ -65,11 +65,11 @@ def inverse(A, M):
             mi[u] = 0.0
         mi[i] = 1.0
         for t in range(i):
-            l = A[i, t]
-            if l != 0.0:
+            f = A[i, t]
+            if f != 0.0:
                 mt = M[t]
                 for u in range(t + 1):
-                    mi[u] -= l * mt[u]
+                    mi[u] -= f * mt[u]
     # then U M = L^-1 from the bottom row up
     for ii in range(n):
         i = n - 1 - ii
@@ -108,11 +108,11 @@ def schur(B, k, ld):
         po = jo + a
         for i in range(j + one, k + one):
             io = i * ld
-            l = B[io + j] * inv
-            if l != 0.0:
+            f = B[io + j] * inv
+            if f != 0.0:
                 ro = io + a
                 for t in range(m):
-                    B[ro + t] -= l * B[po + t]
+                    B[ro + t] -= f * B[po + t]
     return B[k * ld + k]
 
 
