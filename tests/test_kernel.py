@@ -162,11 +162,14 @@ def test_the_woodbury_systems_need_no_pivoting(n, seed, gamma):
 
 
 def test_auto_takes_the_kernel_for_large_calls_only():
-    assert batch.resolve_method("auto", batch.COMPILED_PAIRS) == "compiled"
-    assert batch.resolve_method("auto", batch.COMPILED_PAIRS - 1) == "low-rank"
-    assert batch.resolve_method("dense", 10 ** 9) == "dense"
+    many = batch.COMPILED_PAIRS
+    assert batch.resolve_method("auto", many // 10, 10) == "compiled"
+    assert batch.resolve_method("auto", 1, batch.COMPILED_WORLDS) == "compiled"
+    assert batch.resolve_method("auto", 1, batch.COMPILED_WORLDS - 1) == "low-rank"
+    assert batch.resolve_method("auto", 0, many) == "low-rank"
+    assert batch.resolve_method("dense", many, many) == "dense"
     with pytest.raises(ValueError, match="method"):
-        batch.resolve_method("magic", 1)
+        batch.resolve_method("magic", 1, 1)
     with pytest.raises(ValueError, match="method"):
         batch.cross_chunk(np.eye(3), np.zeros((1, 4), np.int32), None, [], batch.GAMMA, "dense")
 
@@ -180,6 +183,7 @@ def test_a_run_in_chunks_uses_the_kernel_as_the_single_process_path_does(monkeyp
     assert np.array_equal(res.utility, u) and np.array_equal(res.n_states, n)
     assert json.loads((tmp_path / "run.json").read_text())["settings"]["method"] == "compiled"
     monkeypatch.setattr(batch, "COMPILED_PAIRS", 10 ** 9)
+    monkeypatch.setattr(batch, "COMPILED_WORLDS", 10 ** 9)
     low, _ = batch.generalization_utilities(family.worlds)
     assert np.abs(low - u).max() < EXACT
 

@@ -324,22 +324,26 @@ class _PoseModel:
 
 
 METHODS = ("auto", "compiled", "low-rank", "dense", "sparse", "iterative")
-COMPILED_PAIRS = 10_000  # "auto" takes the compiled kernel from this many pairs in one call on
+# "auto" takes the compiled kernel for a call of at least this many pairs or worlds: the kernel costs each process
+# about a second before its first pair (importing numba, loading the compiled code), which low-rank spends on
+# about 10,000 pairs, or about 300 worlds (its work per world is Python); the benchmarks measure both
+COMPILED_PAIRS = 10_000
+COMPILED_WORLDS = 256
 CHUNK_ELEMENTS = 2 ** 23  # bound on K x (states of a chunk's worlds): bounds the temporaries per thread
 ITERATIVE_TOLERANCE = 1e-6
 
 
-def resolve_method(method: str, n_pairs: int) -> str:
-    """The method that ``method`` names for a call of ``n_pairs`` pairs: ``"auto"`` is ``"compiled"`` from
-    :data:`COMPILED_PAIRS` pairs on, else ``"low-rank"``; any other method is itself.
+def resolve_method(method: str, n_policies: int, n_worlds: int) -> str:
+    """The method that ``method`` names for a call of ``n_policies`` policies in ``n_worlds`` worlds.
 
-    The compiled kernel costs each process about a second before its first pair (importing numba and
-    loading the compiled code), which low-rank spends on about that many pairs; the benchmarks measure both.
+    ``"auto"`` is ``"compiled"`` from :data:`COMPILED_PAIRS` pairs or :data:`COMPILED_WORLDS` worlds on,
+    else ``"low-rank"``; any other method is itself.
     """
     check_choice("method", method, METHODS)
     if method != "auto":
         return method
-    return "compiled" if n_pairs >= COMPILED_PAIRS else "low-rank"
+    big = n_policies * n_worlds >= COMPILED_PAIRS or (n_policies > 0 and n_worlds >= COMPILED_WORLDS)
+    return "compiled" if big else "low-rank"
 
 
 def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, worlds=None,
@@ -354,7 +358,8 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     solved; all but the last are exact, and the benchmarks chose the default:
 
     - ``"auto"`` (default): ``"compiled"`` for calls of at least
-      :data:`COMPILED_PAIRS` pairs, else ``"low-rank"`` (:func:`resolve_method`);
+      :data:`COMPILED_PAIRS` pairs or :data:`COMPILED_WORLDS` worlds, else
+      ``"low-rank"`` (:func:`resolve_method`);
     - ``"compiled"``: the low-rank updates compiled with numba
       (:mod:`robo.engine.kernel`): a chunk of worlds in one call without the GIL,
       equal restricted policies solved once; the fastest, once loaded. Its first
@@ -378,7 +383,7 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
         raise ValueError(f"tolerance must be positive, got {tolerance!r}")
     policies = np.asarray(policies, float)
     worlds = np.arange(len(realizations)) if worlds is None else np.asarray(worlds, np.int64)
-    method = resolve_method(method, policies.shape[0] * worlds.size)
+    method = resolve_method(method, policies.shape[0], worlds.size)
     rows, ids = distinct_rows(policies)
     # a chunk's working set grows with K x its states: fewer worlds per chunk for many policies
     per_world = max(1, policies.shape[0] * int(realizations.n_states.max(initial=1)))
@@ -630,7 +635,7 @@ def _family_columns(policies, realizations: Realizations, gamma: float, workers)
 
     The method is chosen once for the whole table, so every block is computed alike.
     """
-    method = resolve_method("auto", len(policies) * len(realizations))
+    method = resolve_method("auto", len(policies), len(realizations))
     for lo in range(0, len(realizations), CLASS_CHUNK):
         block = np.arange(lo, min(lo + CLASS_CHUNK, len(realizations)))
         yield cross_utilities(policies, realizations, gamma, worlds=block, workers=workers, method=method)

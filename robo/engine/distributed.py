@@ -328,7 +328,7 @@ def _run(settings, policies, n_policies, evaluated, weight, options, reward, gam
     """Evaluate the policies in every evaluated world, in chunks; the weighted means ``(K,)`` and |S_E| ``(C,)``."""
     start = time.perf_counter()
     # the method is the run's, chosen as the single-process path chooses it, so that both give the same bits
-    method = batch.resolve_method("auto", n_policies * len(evaluated))
+    method = batch.resolve_method("auto", n_policies, len(evaluated))
     settings = _settings({**settings, "method": method}, worlds, evaluated, options, reward, gamma, engine)
     run_dir = Path(engine.run_dir) if engine.run_dir is not None else paths.runs() / run_key(settings)
     size = engine.chunk_worlds

@@ -50,10 +50,14 @@ def world_summary(world: World, options: SimulatorOptions = DEFAULT_OPTIONS, rew
 
 def generalize(world: World, family: Family, options: SimulatorOptions = DEFAULT_OPTIONS,
                reward: RewardFunction = DEFAULT_REWARD, ties: str = "exact", gamma: float = GAMMA) -> float:
-    """:math:`V_{\\mathbf{E}}(\\pi^{rand*})` of ``world``'s random optimal policy over ``family``."""
+    """:math:`V_{\\mathbf{E}}(\\pi^{rand*})` of ``world``'s random optimal policy over ``family``.
+
+    Evaluated once in each rotation class of the family and weighted by its size
+    (:func:`robo.engine.batch.family_utilities`): rotated worlds have the same realization.
+    """
     m = realize(world, options, reward)
     policy = extend(random_optimal_policy(m, gamma, ties=ties), m.environment)
-    return float(batch.cross_utilities(policy[None], observe(family.worlds, options, reward), gamma).mean())
+    return float(batch.family_utilities(policy[None], family.worlds, options, reward, gamma)[0])
 
 
 def rank(family: Family, options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
