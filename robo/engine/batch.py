@@ -323,13 +323,31 @@ class _PoseModel:
         return np.bincount(idx, weights=weights, minlength=n * n).reshape(n, n)
 
 
-METHODS = ("low-rank", "dense", "sparse", "iterative")
+METHODS = ("auto", "compiled", "low-rank", "dense", "sparse", "iterative")
+# "auto" takes the compiled kernel for a call of at least this many pairs or worlds: the kernel costs each process
+# about a second before its first pair (importing numba, loading the compiled code), which low-rank spends on
+# about 10,000 pairs, or about 300 worlds (its work per world is Python); the benchmarks measure both
+COMPILED_PAIRS = 10_000
+COMPILED_WORLDS = 256
 CHUNK_ELEMENTS = 2 ** 23  # bound on K x (states of a chunk's worlds): bounds the temporaries per thread
 ITERATIVE_TOLERANCE = 1e-6
 
 
+def resolve_method(method: str, n_policies: int, n_worlds: int) -> str:
+    """The method that ``method`` names for a call of ``n_policies`` policies in ``n_worlds`` worlds.
+
+    ``"auto"`` is ``"compiled"`` from :data:`COMPILED_PAIRS` pairs or :data:`COMPILED_WORLDS` worlds on,
+    else ``"low-rank"``; any other method is itself.
+    """
+    check_choice("method", method, METHODS)
+    if method != "auto":
+        return method
+    big = n_policies * n_worlds >= COMPILED_PAIRS or (n_policies > 0 and n_worlds >= COMPILED_WORLDS)
+    return "compiled" if big else "low-rank"
+
+
 def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, worlds=None,
-                    chunk_worlds: int = 32, workers: int | None = None, method: str = "low-rank",
+                    chunk_worlds: int = 32, workers: int | None = None, method: str = "auto",
                     tolerance: float = ITERATIVE_TOLERANCE) -> np.ndarray:
     """``U[i, j] = V_j(policies[i])`` for policies ``(K, |S|, A)`` on the state action space.
 
@@ -339,8 +357,15 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     per core). ``method`` says how each pair's ``(I - gamma P_pi) v = r_pi`` is
     solved; all but the last are exact, and the benchmarks chose the default:
 
-    - ``"low-rank"`` (default): k x k Woodbury updates against a reference
-      policy per world (see above), the fastest;
+    - ``"auto"`` (default): ``"compiled"`` for calls of at least
+      :data:`COMPILED_PAIRS` pairs or :data:`COMPILED_WORLDS` worlds, else
+      ``"low-rank"`` (:func:`resolve_method`);
+    - ``"compiled"``: the low-rank updates compiled with numba
+      (:mod:`robo.engine.kernel`): a chunk of worlds in one call without the GIL,
+      equal restricted policies solved once; the fastest, once loaded. Its first
+      use in an environment compiles it (kept on disk);
+    - ``"low-rank"``: k x k Woodbury updates against a reference policy per world
+      (see above), in numpy;
     - ``"dense"``: per world, batched ``numpy.linalg.solve`` of the stacked
       ``(K, n, n)`` systems;
     - ``"sparse"``: per world, one SuperLU factorization of the block diagonal
@@ -348,6 +373,9 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
     - ``"iterative"``: batched fixed-point evaluation ``v <- r_pi + gamma P_pi v``
       on the sparse union of the chunk's worlds, stopped by McQueen's bounds
       once every utility is within ``tolerance`` of its exact value.
+
+    The exact methods agree to about 1e-13; each gives the same bits whatever the
+    chunking and the threads.
     """
     gamma = check_gamma(gamma)
     check_choice("method", method, METHODS)
@@ -355,13 +383,21 @@ def cross_utilities(policies, realizations: Realizations, gamma: float = GAMMA, 
         raise ValueError(f"tolerance must be positive, got {tolerance!r}")
     policies = np.asarray(policies, float)
     worlds = np.arange(len(realizations)) if worlds is None else np.asarray(worlds, np.int64)
+    method = resolve_method(method, policies.shape[0], worlds.size)
     rows, ids = distinct_rows(policies)
     # a chunk's working set grows with K x its states: fewer worlds per chunk for many policies
     per_world = max(1, policies.shape[0] * int(realizations.n_states.max(initial=1)))
     chunk_worlds = max(1, min(chunk_worlds, CHUNK_ELEMENTS // per_world))
     chunks = [worlds[i:i + chunk_worlds] for i in range(0, worlds.size, chunk_worlds)]
-    solve = {"low-rank": _cross_chunk_serial, "dense": _dense_chunk, "sparse": _sparse_chunk,
-             "iterative": lambda *args: _iterative_chunk(*args, tolerance)}[method]
+    if method == "compiled":
+        from robo.engine import kernel  # numba loads (or compiles) the kernel on first use only
+        prepared = kernel.Prepared(rows, ids)  # once for every chunk
+
+        def solve(rows, ids, realizations, chunk, gamma):
+            return kernel.cross_chunk(prepared, realizations, chunk, gamma)
+    else:
+        solve = {"low-rank": _cross_chunk_serial, "dense": _dense_chunk, "sparse": _sparse_chunk,
+                 "iterative": lambda *args: _iterative_chunk(*args, tolerance)}[method]
     # threadpool_limits sets a process-wide count, so it is held around the whole pool
     with threadpool_limits(1), ThreadPoolExecutor(workers or os.cpu_count() or 1) as pool:
         parts = list(pool.map(lambda ch: solve(rows, ids, realizations, ch, gamma), chunks))
@@ -445,19 +481,29 @@ def _iterative_chunk(rows, ids, realizations: Realizations, chunk, gamma, tolera
     return out
 
 
-def cross_chunk(rows, ids, realizations: Realizations, chunk, gamma: float = GAMMA) -> np.ndarray:
+CHUNK_METHODS = ("compiled", "low-rank")
+
+
+def cross_chunk(rows, ids, realizations: Realizations, chunk, gamma: float = GAMMA,
+                method: str = "low-rank") -> np.ndarray:
     """``U[:, chunk]``: the work of one chunk of :func:`cross_utilities`, shape ``(K, len(chunk))``.
 
     The policies come as :func:`distinct_rows`: ``rows`` ``(R, A)`` and
     ``ids`` ``(K, |S|)``; ``chunk`` indexes the members of ``realizations``.
+    ``method`` is ``"compiled"`` or ``"low-rank"``, as in :func:`cross_utilities`.
 
     Every pair's arithmetic depends on that pair (and the whole policy set, which
     picks the reference rows) alone, never on the chunk or the thread, so any
     chunking gives the same bits. BLAS and LAPACK run on one thread here for that
     reason: their threaded kernels may sum in another order.
     """
+    check_choice("method", method, CHUNK_METHODS)
+    chunk = np.asarray(chunk, np.int64)
+    if method == "compiled":
+        from robo.engine import kernel
+        return kernel.cross_chunk(kernel.Prepared(rows, ids), realizations, chunk, check_gamma(gamma))
     with threadpool_limits(1):
-        return _cross_chunk_serial(rows, ids, realizations, np.asarray(chunk, np.int64), gamma)
+        return _cross_chunk_serial(rows, ids, realizations, chunk, gamma)
 
 
 def _cross_chunk_serial(rows, ids, realizations: Realizations, chunk, gamma):
@@ -585,10 +631,14 @@ CLASS_CHUNK = 4096  # worlds evaluated in per call of cross_utilities, to bound 
 
 
 def _family_columns(policies, realizations: Realizations, gamma: float, workers):
-    """The column blocks of ``U`` (policies, every member), a slice of members at a time."""
+    """The column blocks of ``U`` (policies, every member), a slice of members at a time.
+
+    The method is chosen once for the whole table, so every block is computed alike.
+    """
+    method = resolve_method("auto", len(policies), len(realizations))
     for lo in range(0, len(realizations), CLASS_CHUNK):
         block = np.arange(lo, min(lo + CLASS_CHUNK, len(realizations)))
-        yield cross_utilities(policies, realizations, gamma, worlds=block, workers=workers)
+        yield cross_utilities(policies, realizations, gamma, worlds=block, workers=workers, method=method)
 
 
 def generalization_utilities(worlds, options: SimulatorOptions = SimulatorOptions(),
