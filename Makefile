@@ -1,10 +1,13 @@
-# The commands of the README: `make test`, `make book` and `make benchmark`.
+# The commands of the README: `make test`, `make book`, `make pdf` and `make benchmark`.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# cffconvert needs jsonschema < 4, which the book's packages cannot use: it has a venv of its own, inside .venv.
+CFF := $(VENV)/cffconvert
+CFF_STAMP := $(CFF)/.installed
 
-.PHONY: test book browser-test benchmark clean
+.PHONY: test book pdf browser-test benchmark clean
 
 $(STAMP): requirements.txt pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -13,15 +16,33 @@ $(STAMP): requirements.txt pyproject.toml
 	$(BIN)/python -m pip install --quiet --no-deps -e .
 	@touch $@
 
-# The import contract (pyproject.toml, DESIGN.md) and the linter first, then the tests.
-test: $(STAMP)
+$(CFF_STAMP): requirements-cffconvert.txt
+	@test -x $(CFF)/bin/python || $(PYTHON) -m venv $(CFF)
+	$(CFF)/bin/python -m pip install --quiet -r requirements-cffconvert.txt
+	@touch $@
+
+# The import contract (pyproject.toml, DESIGN.md) and the linter first, the workflow (actionlint) and the citation
+# (cffconvert), then the tests.
+test: $(STAMP) $(CFF_STAMP)
 	$(BIN)/lint-imports
 	$(BIN)/ruff check .
+	$(BIN)/actionlint
+	$(CFF)/bin/cffconvert --validate -i CITATION.cff
 	$(BIN)/python -m pytest
 
 # Execute every chapter with papermill, then build _build/html (offline, warnings as errors).
 book: $(STAMP)
 	$(BIN)/robo reproduce
+
+# The book that `make pdf` prints: built by `make book` when there is none.
+_build/html/index.html:
+	$(MAKE) book
+
+# The whole book as one PDF, _build/pdf/robo.pdf, printed by headless Chromium from a single-page build of the
+# chapters `make book` executed (none runs again), copied into the site; then its checks.
+pdf: $(STAMP) _build/html/index.html
+	$(BIN)/robo pdf
+	ROBO_BOOK_PDF=_build/pdf/robo.pdf $(BIN)/python -m pytest tests/test_pdf.py
 
 # The browser test against the book `make book` built (it also runs on a small book inside `make test`).
 browser-test: $(STAMP)

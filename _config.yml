@@ -11,10 +11,16 @@ execute:
 parse:
   myst_enable_extensions: [dollarmath, amsmath, colon_fence, deflist]
 
+# The repository's public address, written here once (&repository): the book's repository and issue buttons link
+# to it, and CITATION.cff and the README name it (a test checks that they agree).
+repository:
+  url: &repository https://github.com/robo-companion/robo
+  branch: main
+
 html:
   favicon: book/favicon.svg
-  use_repository_button: false
-  use_issues_button: false
+  use_repository_button: true
+  use_issues_button: true
   use_edit_page_button: false
   use_download_button: false
   use_multitoc_numbering: false
@@ -47,7 +53,11 @@ sphinx:
     html_show_sourcelink: false
     html_show_copyright: false
     html_last_updated_fmt: ""
-    html_theme_options:
+    html_theme_options:  # these replace the options Jupyter Book derives from html: above, so they name the repository
+      repository_url: *repository
+      repository_branch: main
+      use_repository_button: true
+      use_issues_button: true
       use_download_button: false
       use_fullscreen_button: false
       launch_buttons: {}

@@ -25,3 +25,4 @@ parts:
   - caption: Using robo
     chapters:
       - file: book/rerun
+      - file: book/build

@@ -143,6 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a parameter in every chapter that declares it (repeatable)")
     p.add_argument("--no-build", action="store_true", help="execute only; do not build the book")
 
+    p = sub.add_parser("pdf", help="print the executed book as one PDF, _build/pdf/robo.pdf (after robo reproduce)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
     p = sub.add_parser("recover", help="search blockworlds consistent with the numbers printed for Figs. 2 and 3")
     p.add_argument("--figure", choices=("fig2", "fig3", "all"), default="all")
     p.add_argument("--seed", type=_natural("seed", 0), default=0, help="seed of the annealing (default 0)")
@@ -256,6 +259,12 @@ def cmd_reproduce(args):
     raise SystemExit(status)
 
 
+def cmd_pdf(args) -> dict:
+    from robo.book.pdf import build
+    path = build()
+    return {"pdf": str(path)}, f"wrote {path}"
+
+
 def cmd_recover(args) -> dict:
     from robo.paper.recover import check_output, save, search
     if args.max_blocks > args.anneal_blocks:
@@ -284,7 +293,7 @@ def cmd_recover(args) -> dict:
 
 
 COMMANDS = {"world": cmd_world, "generalize": cmd_generalize, "rank": cmd_rank, "reproduce": cmd_reproduce,
-            "recover": cmd_recover}
+            "pdf": cmd_pdf, "recover": cmd_recover}
 
 
 def main(argv=None) -> int:

@@ -73,6 +73,21 @@ def html() -> Path:
     return build() / "html"
 
 
+def singlehtml() -> Path:
+    """The whole book on one HTML page, which the PDF is printed from."""
+    return build() / "singlehtml"
+
+
+def pdf() -> Path:
+    """The whole book as one PDF (``make pdf``); the HTML site holds a copy at its root, :func:`site_pdf`."""
+    return build() / "pdf" / "robo.pdf"
+
+
+def site_pdf() -> Path:
+    """The PDF's copy in the HTML site, which the landing page links to."""
+    return html() / pdf().name
+
+
 def reports() -> Path:
     """A failed chapter's executed notebook and traceback: ``<stem>.ipynb`` and ``<stem>.log``."""
     return build() / "reports"

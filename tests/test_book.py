@@ -61,6 +61,38 @@ def test_pages_carry_their_provenance(small_book):
     assert "| `runs` | `2` | set |" in provenance.source and "| numpy |" in provenance.source
 
 
+def test_the_build_page_lists_every_chapter_with_its_time_cache_parameters_and_commit(small_book):
+    import pandas as pd
+    table = pd.read_csv(small_book / "book" / "tables" / "build" / "chapters.csv", keep_default_na=False)
+    assert list(table.chapter) == [c.stem for c in CHAPTERS if c.stem != "build"]
+    for _, row in table.iterrows():
+        nb = nbformat.read(small_book / "book" / f"{row.chapter}.ipynb", as_version=4)
+        assert row.seconds == round(nb.metadata.papermill.duration, 1)
+        assert row.commit == nb.metadata.robo.commit and row.commit in nb.cells[-1].source  # the provenance cell's
+        assert row["executed (UTC)"] == nb.metadata.papermill.start_time[:16].replace("T", " ")
+        cache = json.loads((small_book / "book" / "results" / f"{row.chapter}.json").read_text())["cache"]
+        assert (row["cache hits"], row["cache misses"]) == (cache["hits"], cache["misses"])
+    how_many = table.set_index("chapter").loc["how-many-blocks"]
+    assert "runs=2" in how_many["parameters not at their defaults"]
+    assert table.set_index("chapter").loc["formalism", "parameters not at their defaults"] == "none"
+    assert (table["cache misses"] > 0).any(), "the small book starts from an empty cache"
+    html = (small_book / "_build" / "html" / "book" / "build.html").read_text()
+    assert all(c.stem in html for c in CHAPTERS)
+
+
+def test_a_rerun_takes_its_expensive_results_from_the_cache_and_the_build_page_says_so(small_book, tmp_path):
+    import pandas as pd
+    root = copy_of(small_book, tmp_path)
+    done = reproduce_in(root, "--only", "one-block", "--no-build")
+    assert done.returncode == 0, done.stderr[-2000:]
+    cache = json.loads((root / "book" / "results" / "one-block.json").read_text())["cache"]
+    assert cache["misses"] == 0 and cache["hits"] >= 1
+    table = pd.read_csv(root / "book" / "tables" / "build" / "chapters.csv").set_index("chapter")
+    assert table.loc["one-block", "expensive results"] in ("from the cache", f"all {cache['hits']} from the cache")
+    built = json.loads((root / "book" / "results" / "build.json").read_text())
+    assert built["n_from_cache"] >= 1 and "from the cache" in built["cache_sentence"]
+
+
 def test_scorecard_lists_every_published_number(small_book):
     import pandas as pd
 
@@ -151,7 +183,7 @@ def test_a_failing_chapter_leaves_its_report_and_the_others_still_run(small_book
     before = {stem: (root / "book" / f"{stem}.ipynb").stat().st_mtime_ns for stem in ("formalism", "scorecard")}
     done = reproduce_in(root, "--only", "rerun", "--only", "formalism", "--no-build")
     assert done.returncode == 1, done.stderr[-2000:]
-    assert "1 of 4 chapters failed: rerun" in done.stderr
+    assert "1 of 5 chapters failed: rerun" in done.stderr
     report = nbformat.read(root / "_build" / "reports" / "rerun.ipynb", as_version=4)
     failing = [c for c in report.cells if c.cell_type == "code" and "made to fail" in c.source]
     assert failing and failing[0].outputs[0].output_type == "error"

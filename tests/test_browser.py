@@ -2,19 +2,17 @@
 
 Runs on the small book built by `make test`, or on ROBO_BOOK_HTML (CI: the full book `make book` built).
 """
-import functools
-import http.server
 import os
 import re
 import shutil
-import threading
 from pathlib import Path
 
 import pytest
 
+from robo.book.pdf import CHROMIUM_ARGS, serve
+
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync"]
+ARGS = list(CHROMIUM_ARGS)
 
 
 @pytest.fixture(scope="module")
@@ -26,12 +24,8 @@ def html(request):
 
 @pytest.fixture(scope="module")
 def server(html):
-    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(html))
-    handler.log_message = lambda *a: None
-    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
-    threading.Thread(target=httpd.serve_forever, daemon=True).start()
-    yield f"http://127.0.0.1:{httpd.server_address[1]}"
-    httpd.shutdown()
+    with serve(html) as url:
+        yield url
 
 
 def pages(html: Path):

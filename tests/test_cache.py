@@ -104,3 +104,16 @@ def test_there_is_one_cache_root(tmp_path, monkeypatch):
     monkeypatch.delenv("ROBO_CACHE")
     monkeypatch.setenv("ROBO_ROOT", str(tmp_path / "project"))
     assert paths.cache() == (tmp_path / "project" / ".cache" / "robo").resolve()
+
+
+def test_each_call_is_counted_as_a_hit_or_a_miss(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROBO_CACHE", str(tmp_path))
+    monkeypatch.setattr(cache, "CALLS", cache.Counter())
+    cache.cached(slow_square, x=6)
+    cache.cached(slow_square, x=6)
+    cache.cached(slow_square, x=7)
+    assert cache.CALLS == {"hits": 1, "misses": 2}
+    entry = cache.entry(slow_square, {"x": 6})
+    entry.write_bytes(b"garbage")
+    cache.cached(slow_square, x=6)  # unreadable: computed again, so a miss
+    assert cache.CALLS == {"hits": 1, "misses": 3}

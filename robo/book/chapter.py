@@ -8,7 +8,8 @@ after its ``parameters`` cell. Then:
 - ``ch.figure(fig, name)`` writes ``book/figures/<stem>/<name>.png`` and ``.svg``
   and shows the figure with links to both;
 - ``ch.table(df, name)`` writes ``book/tables/<stem>/<name>.csv`` and shows it;
-- ``ch.save()`` (the last cell) writes the results file, atomically.
+- ``ch.save()`` (the last cell) writes the results file, atomically, with the parameters and how the
+  chapter's cached calls went.
 """
 from __future__ import annotations
 
@@ -119,9 +120,12 @@ class Chapter:
                 self.note(p.key, f"with the world used in place of {', '.join(missing)}: {value:.3f}")
 
     def save(self) -> Path:
-        """Write ``book/results/<stem>.json``: every glued result and the parameters."""
+        """Write ``book/results/<stem>.json``: every glued result, the parameters, and how the chapter's calls
+        of :func:`robo.engine.cache.cached` went (``cache``: hits and misses), for the build page."""
+        from robo.engine import cache
         self._note_stand_ins()
         path = paths.results(self.stem)
-        record = {**self.results, "parameters": _plain(self.params)}
+        calls = {"hits": cache.CALLS["hits"], "misses": cache.CALLS["misses"]}
+        record = {**self.results, "parameters": _plain(self.params), "cache": calls}
         paths.write_atomic(path, json.dumps(record, indent=1, sort_keys=True))
         return path

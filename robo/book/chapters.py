@@ -189,6 +189,11 @@ class ChapterSpec:
     def defaults(self) -> dict:
         return {p.name: p.default for p in self.parameters}
 
+    def changed(self, recorded: dict) -> dict:
+        """The parameters among ``recorded`` (a results file's) whose values are not their defaults, by name."""
+        return {p.name: recorded[p.name] for p in self.parameters
+                if p.name in recorded and recorded[p.name] != p.check(p.default)}
+
 
 # Sect. 9.1's experiment (how-many-blocks; interpretations scores its peak), by default the paper's setup
 BLOCKS_RUNS = (
@@ -272,7 +277,8 @@ CHAPTERS = (
         Parameter("close", 0.01, _positive_fraction, "relative difference still called close"),
     )),
     ChapterSpec("rerun", "Re-running with new parameters"),
-    ChapterSpec("intro", "robo: the paper, reproduced"),  # the landing page reads the scorecard, so it runs last
+    ChapterSpec("intro", "robo: the paper, reproduced"),  # the landing page reads the scorecard, so it runs after it
+    ChapterSpec("build", "Building the book"),  # it reads how every other page was made, so it runs last
 )
 _BY_STEM = {c.stem: c for c in CHAPTERS}
 

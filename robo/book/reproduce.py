@@ -2,8 +2,9 @@
 
 Each chapter ``notebooks/<stem>.ipynb`` is executed into ``book/<stem>.ipynb``
 (written only when it succeeds), with its provenance appended: parameters and
-run time from papermill's metadata, package versions and the git commit.
-The scorecard chapter reads every results file, so it runs last, every time.
+run time from papermill's metadata, package versions and the git commit (also
+kept in the notebook's metadata, under ``robo``). The scorecard, the landing page
+and the build page read the other chapters' results, so they run last, every time.
 """
 from __future__ import annotations
 
@@ -21,6 +22,8 @@ from robo import paths
 from robo.book.chapters import CHAPTERS
 from robo.book.chapters import chapter as chapter_spec
 
+# The pages that read the others' results or records: they always run, after every chapter they read.
+LAST = ("scorecard", "intro", "build")
 PACKAGES = ("robo", "numpy", "scipy", "pandas", "matplotlib", "papermill", "jupyter-book", "myst-nb")
 
 
@@ -39,8 +42,9 @@ def parse_value(text: str):
 def plan(only=None, overrides=None) -> list[tuple[str, dict]]:
     """The chapters to run, each with its checked parameter overrides. Raises ValueError on bad input.
 
-    The scorecard and the landing page read every chapter's results, so they always run last, and a
-    chapter that has no results yet runs too, with its defaults (overrides reach only the chosen ones).
+    The scorecard and the landing page read every chapter's results, and the build page how every chapter ran,
+    so they always run last, in that order; a chapter that has no results yet runs too, with its defaults
+    (overrides reach only the chosen ones).
     """
     overrides = dict(overrides or {})
     stems = [c.stem for c in CHAPTERS]
@@ -52,7 +56,7 @@ def plan(only=None, overrides=None) -> list[tuple[str, dict]]:
             declared = sorted({p for c in CHAPTERS if c.stem in chosen for p in c.defaults})
             raise ValueError(f"no chosen chapter declares parameter {name!r}; they declare: {', '.join(declared)}")
     missing = [s for s in stems if s not in chosen and not paths.results(s).exists()]
-    last = [s for s in ("scorecard", "intro") if s not in chosen]
+    last = [s for s in LAST if s not in chosen]
     out = []
     for stem in sorted(dict.fromkeys(chosen + missing + last), key=stems.index):
         spec = chapter_spec(stem)
@@ -128,6 +132,7 @@ def execute(stem: str, params: dict, commit: str, versions: dict, progress: bool
             _report(stem, out, e)
             raise ChapterFailed(f"chapter {stem} failed: {e.ename}: {e.evalue}".splitlines()[0]) from None
         nb = nbformat.read(out, as_version=4)
+        nb.metadata["robo"] = {"commit": commit}  # beside papermill's record, for the build page
         nb.cells.append(provenance_cell(nb, commit, versions))
         nbformat.write(nb, out)
         os.replace(out, target)

@@ -62,8 +62,9 @@ def non_default_runs(results: dict) -> dict:
         recorded = _chapter_results(results, stem).get("parameters")
         if recorded is None:
             raise ValueError(f"scorecard: chapter {stem}'s results file records no parameters")
-        changed = [f"{q.name}={recorded[q.name]} (default {q.default})" for q in chapter_spec(stem).parameters
-                   if q.name in recorded and recorded[q.name] != q.check(q.default)]
+        spec = chapter_spec(stem)
+        changed = [f"{name}={value} (default {spec.parameter(name).default})"
+                   for name, value in spec.changed(recorded).items()]
         if changed:
             out[stem] = "run with " + ", ".join(changed)
     return out

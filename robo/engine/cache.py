@@ -15,6 +15,7 @@ import hashlib
 import json
 import logging
 import pickle
+from collections import Counter
 from functools import lru_cache
 
 import numpy as np
@@ -23,6 +24,9 @@ import pandas as pd
 from robo import paths
 
 log = logging.getLogger("robo")
+
+# How this process's calls of `cached` went: "hits" loaded from the cache, "misses" computed (a chapter records it).
+CALLS: Counter = Counter()
 
 # The subpackages whose code decides a number (not the book glue, the CLI or paths), and the package data.
 NUMERIC = ("formalism", "blockworld", "engine", "paper", "beyond")
@@ -89,15 +93,19 @@ def entry(fn, kwargs: dict):
 
 
 def cached(fn, **kwargs):
-    """``fn(**kwargs)``, loaded from the cache when an identical call was stored."""
+    """``fn(**kwargs)``, loaded from the cache when an identical call was stored. Each call is counted in
+    :data:`CALLS`, as a hit or a miss."""
     path = entry(fn, kwargs)
     if path.exists():
         try:
             with open(path, "rb") as f:
-                return pickle.load(f)
+                value = pickle.load(f)
+            CALLS["hits"] += 1
+            return value
         except Exception as e:  # truncated or corrupt: any unpickling error  # noqa: BLE001
             log.warning("robo: warning: cache entry %s is unreadable (%s: %s); recomputing it",
                         path.name, type(e).__name__, " ".join(str(e).split()) or "no detail")
+    CALLS["misses"] += 1
     value = fn(**kwargs)
     paths.write_atomic(path, lambda f: pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL))
     return value

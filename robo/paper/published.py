@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+TITLE = "Generalization over Environments in Reinforcement Learning"  # the paper's (CITATION.cff cites it)
+
 
 @dataclass(frozen=True)
 class Published:
