@@ -16,14 +16,16 @@ import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from html import escape
 from pathlib import Path
 
 from robo import paths
 from robo.book.chapters import CHAPTERS
 
-# Debian's Chromium: Playwright drives it and downloads no browser of its own.
+# Debian's Chromium: Playwright drives it and downloads no browser of its own. As root (CI, containers) it needs no
+# sandbox, and a container's small /dev/shm must not hold its pages.
 CHROMIUM_ARGS = ("--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync")
+                 "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage")
 TIMEOUT_MS = 180_000  # loading and typesetting the whole book on one page
 
 # Printed, the code cells are folded away (the notebooks and the site hold them), and so are the site's controls,
@@ -52,8 +54,7 @@ FIT_TABLES = """() => {
 }"""
 PAGE = {"format": "A4", "margin": {"top": "18mm", "bottom": "16mm", "left": "14mm", "right": "14mm"}}
 WIDTH_PX = round((210 - 28) / 25.4 * 96)  # the printed width of an A4 page within those margins, in CSS pixels
-FOOTER = ('<div style="font-size: 8px; width: 100%; text-align: center; color: #555;">'
-          '<span class="pageNumber"></span> / <span class="totalPages"></span></div>')
+MARGIN = '<div style="font-size: 8px; width: 100%; text-align: center; color: #555;">{}</div>'  # header, footer
 
 
 def chromium() -> str:
@@ -103,8 +104,7 @@ def singlehtml() -> Path:
     if done.returncode != 0:
         sys.stderr.write(done.stdout[-5000:] + done.stderr[-5000:])
         raise RuntimeError(f"jupyter-book could not build the single page (exit status {done.returncode})")
-    page = out / f"{_root_doc()}.html"
-    return Path(shutil.copy(page, out / "robo.html"))
+    return paths.write_atomic(out / "robo.html", (out / f"{_root_doc()}.html").read_bytes())
 
 
 def print_pdf(page_file: Path, target: Path) -> Path:
@@ -121,8 +121,11 @@ def print_pdf(page_file: Path, target: Path) -> Path:
                     if not r.url.startswith((url, "data:", "blob:")) else None)
             page.goto(f"{url}/{page_file.name}", wait_until="load", timeout=TIMEOUT_MS)
             page.add_style_tag(content=PRINT_CSS)
-            page.wait_for_function("window.MathJax && MathJax.startup && MathJax.startup.promise", timeout=TIMEOUT_MS)
-            page.evaluate("MathJax.startup.promise.then(() => document.fonts.ready).then(() => true)")
+            if page.locator(".math").count():
+                page.wait_for_function("window.MathJax && MathJax.startup && MathJax.startup.promise",
+                                       timeout=TIMEOUT_MS)
+                page.evaluate("MathJax.startup.promise.then(() => true)")  # the first typesetting, of every equation
+            page.evaluate("document.fonts.ready.then(() => true)")
             page.wait_for_function("[...document.images].every(i => i.complete)", timeout=TIMEOUT_MS)
             broken = page.evaluate("[...document.images].filter(i => !(i.naturalWidth > 0)).map(i => i.src)")
             untypeset = page.evaluate("[...document.querySelectorAll('.math')].filter("
@@ -131,24 +134,18 @@ def print_pdf(page_file: Path, target: Path) -> Path:
                 raise RuntimeError(f"the page did not render: {len(broken)} images missing {broken[:3]}, "
                                    f"{untypeset} equations not typeset, requests off this machine: {offline[:3]}")
             page.evaluate(FIT_TABLES)
-            title = page.title()
             data = page.pdf(**PAGE, print_background=True, display_header_footer=True,
-                            header_template=f'<div style="font-size: 8px; width: 100%; text-align: center; '
-                                            f'color: #555;">{_escape(title)}</div>',
-                            footer_template=FOOTER)
+                            header_template=MARGIN.format(escape(page.title())),
+                            footer_template=MARGIN.format('<span class="pageNumber"></span> / '
+                                                          '<span class="totalPages"></span>'))
         finally:
             browser.close()
     return paths.write_atomic(target, data)
-
-
-def _escape(text: str) -> str:
-    import html
-    return html.escape(text)
 
 
 def build() -> Path:
     """The whole book as ``_build/pdf/robo.pdf``, and its copy in the site when the site has been built."""
     pdf = print_pdf(singlehtml(), paths.pdf())
     if (paths.html() / "index.html").exists():
-        shutil.copy(pdf, paths.site_pdf())
+        paths.write_atomic(paths.site_pdf(), pdf.read_bytes())
     return pdf
