@@ -44,6 +44,10 @@ sphinx:
     html_context:
       default_mode: light
     html_extra_path: [book/favicon.ico]  # the root page only redirects; browsers ask it for /favicon.ico
+    # The book's CSS (tables, badges, the explorer) and the explorer's script and data (explore.json, which the
+    # explore chapter writes there); the script is loaded by that page alone.
+    html_static_path: [book/_static]
+    html_css_files: [robo.css]
     html_show_sourcelink: false
     html_show_copyright: false
     html_last_updated_fmt: ""

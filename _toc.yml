@@ -24,4 +24,5 @@ parts:
       - file: book/performance
   - caption: Using robo
     chapters:
+      - file: book/explore
       - file: book/rerun

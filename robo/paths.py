@@ -55,6 +55,11 @@ def tables(stem: str) -> Path:
     return book() / "tables" / stem
 
 
+def static() -> Path:
+    """The book's own static files (``book/_static``): its CSS and scripts, and the data the explorer reads."""
+    return book() / "_static"
+
+
 def cache() -> Path:
     """The one cache root: ``$ROBO_CACHE`` if set, else ``<root>/.cache/robo``."""
     return Path(os.environ["ROBO_CACHE"]).resolve() if os.environ.get("ROBO_CACHE") else root() / ".cache" / "robo"

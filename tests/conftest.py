@@ -39,6 +39,10 @@ def book_sources(root: Path) -> Path:
     for page in (REPO / "book").iterdir():  # the book's own sources, not what a build wrote there
         if page.is_file() and page.suffix not in (".ipynb", ".csv"):
             shutil.copy(page, root / "book" / page.name)
+    (root / "book" / "_static").mkdir()
+    for asset in (REPO / "book" / "_static").glob("*"):  # its CSS and scripts, not the data a chapter writes there
+        if asset.suffix in (".css", ".js"):
+            shutil.copy(asset, root / "book" / "_static" / asset.name)
     return root
 
 

@@ -2,6 +2,7 @@
 import ast
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -35,6 +36,28 @@ def test_each_notebook_has_one_parameters_cell_with_the_declared_defaults(spec):
     assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "notebooks are stored without outputs"
 
 
+@pytest.mark.parametrize("spec", CHAPTERS, ids=lambda c: c.stem)
+def test_every_code_cell_is_folded_and_a_chapter_with_parameters_says_them(spec):
+    nb, tagged = parameters_cell(spec.stem)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all("hide-input" in c.metadata.get("tags", []) for c in code), "every code cell is tagged hide-input"
+    opening = [c for c in code if "robo.book.chapter.open(" in c.source]
+    assert len(opening) == 1 and code.index(opening[0]) == code.index(tagged[0]) + 1, "the first code cell opens"
+    assert ("ch.show_parameters()" in opening[0].source) == bool(spec.parameters)
+
+
+def test_the_parameters_sentence_lists_the_values_and_marks_those_set():
+    from robo.book.chapter import Chapter
+    from robo.book.chapters import chapter
+    defaults = {p.name: p.check(p.default) for p in chapter("one-block").parameters}
+    plain = Chapter("one-block", defaults).parameters_sentence()
+    assert plain.startswith("This page ran with its default parameters: `gamma` = 0.95, `sensor_range` = 5,")
+    assert "`lateral` = turn" in plain and "**" not in plain
+    changed = Chapter("one-block", {**defaults, "gamma": 0.9}).parameters_sentence()
+    assert "**`gamma` = 0.9** (default 0.95)" in changed and "the one in bold was set" in changed
+    assert Chapter("rerun", {}).parameters_sentence() == "This page has no parameters."
+
+
 def test_every_chapter_executed_and_wrote_its_results(small_book):
     for spec in CHAPTERS:
         assert (small_book / "book" / f"{spec.stem}.ipynb").exists()
@@ -54,8 +77,26 @@ def test_figures_and_tables_are_written_for_download(small_book):
     assert "utility.png" in html and "ranking.csv" in html
 
 
+def test_every_table_of_every_page_is_captioned_whole_and_shows_no_nan(small_book):
+    for page in sorted((small_book / "_build" / "html" / "book").glob("*.html")):
+        html = page.read_text()
+        frames = re.findall(r'<table[^>]*class="dataframe[^"]*"', html)
+        assert all("robo-table" in t for t in frames), f"{page.name}: a table not shown by Chapter.table"
+        figures = re.findall(r'<figure class="robo-table"[^>]*><figcaption>([^<]+)</figcaption>', html)
+        assert len(figures) == len(frames), f"{page.name}: a table without a caption"
+        shown = [re.sub(r"<[^>]+>", "", c).strip() for c in re.findall(r"<td[^>]*>(.*?)</td>", html, re.S)]
+        assert not [c for c in shown if c.lower() == "nan" or c in ("…", "...")], f"{page.name}: NaN or a cut"
+    two = (small_book / "_build" / "html" / "book" / "two-block.html").read_text()
+    assert "The ranking of every two-block world, best first, 2,016 rows" in two and "ranking.csv" in two
+
+
 def test_pages_carry_their_provenance(small_book):
     nb = nbformat.read(small_book / "book" / "how-many-blocks.ipynb", as_version=4)
+    injected = [c for c in nb.cells if "injected-parameters" in c.metadata.get("tags", [])]
+    assert len(injected) == 1 and "hide-input" in injected[0].metadata.tags, "papermill's cell is folded too"
+    said = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+            if "This page ran with" in o.get("data", {}).get("text/markdown", "")]
+    assert len(said) == 1 and "**`runs` = 2** (default 30)" in said[0]["data"]["text/markdown"]
     provenance = nb.cells[-1]
     assert "provenance" in provenance.metadata.tags
     assert "| `runs` | `2` | set |" in provenance.source and "| numpy |" in provenance.source

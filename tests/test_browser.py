@@ -96,3 +96,75 @@ def test_math_is_typeset_by_the_local_mathjax(html, server):
         page.goto(f"{server}/book/utility.html", wait_until="load")
         page.wait_for_function("window.MathJax && document.querySelectorAll('mjx-container').length > 0", timeout=20000)
         browser.close()
+
+
+def chromium():
+    """Chromium through Playwright (skipped where it is missing, a failure in CI)."""
+    if not Path(CHROMIUM).exists():
+        if os.environ.get("CI"):
+            pytest.fail("Chromium is missing: apt-get install chromium")
+        pytest.skip("Chromium is not installed here; CI installs it")
+    from playwright.sync_api import sync_playwright
+    return sync_playwright()
+
+
+def test_the_explorer_reads_the_best_two_block_world_and_draws_its_actions(html, server):
+    import json
+
+    from robo.book.explore import decode_actions
+    data = json.loads((html / "_static" / "explore.json").read_text())
+    best = data["blocks"].index("0,3 3,5")
+    codes = decode_actions(data["patterns"], data["alphabet"], data["actions"][best]).reshape(64, 4)
+    with chromium() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 1600})
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(f"{server}/book/explore.html", wait_until="load")
+        page.wait_for_selector('[data-cell="0,3"]')
+        assert page.inner_text('[data-field="blocks"]') == "none (the empty world)"
+        page.click('[data-cell="0,3"]')
+        page.click('[data-cell="3,5"]')
+        assert page.inner_text('[data-field="blocks"]') == "0,3 3,5"
+        assert page.inner_text('[data-field="two_block"]') == "11.316"
+        assert page.inner_text('[data-field="two_block_rank"]') == "1"
+        assert page.inner_text('[data-field="n_states"]') == "126"
+        page.click('[data-cell="5,5"]')  # a third block is refused
+        assert "Two blocks at most" in page.inner_text(".robo-explorer-message")
+        assert page.inner_text('[data-field="blocks"]') == "0,3 3,5"
+        for h, heading in enumerate(data["headings"]):  # the second view: the arrows of each heading
+            page.check(f'input[name="robo-heading"][value="{heading}"]')
+            drawn = page.eval_on_selector_all(".robo-cell", "cells => cells.map(c => c.textContent)")
+            expected = []
+            for code in codes[:, h]:
+                if code in (0, 8):
+                    expected.append("" if code == 0 else "?")
+                else:
+                    expected.append("".join("\u2191\u2192\u2193\u2190"[(h + t) % 4]
+                                            for a, t in enumerate(data["turns"]) if code >> a & 1))
+            assert drawn == expected, heading
+        page.click('[data-cell="3,5"]')  # a block clicked again is removed
+        assert page.inner_text('[data-field="blocks"]') == "0,3"
+        assert page.inner_text('[data-field="one_block_rank"]') == str(data["one_block_rank"][1 + 3])
+        assert errors == []
+        browser.close()
+
+
+def test_the_scorecard_fits_its_column_and_no_cell_reads_nan(html, server):
+    with chromium() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 1600})
+        page.goto(f"{server}/book/scorecard.html", wait_until="load")
+        size = page.evaluate("""() => {
+            const figure = document.querySelector('figure[data-table="scorecard-scorecard"]');
+            const table = figure.querySelector('table'), box = table.parentElement;
+            const column = document.querySelector('article.bd-article');
+            return {table: table.getBoundingClientRect().width, column: column.getBoundingClientRect().width,
+                    scroll: box.scrollWidth, box: box.clientWidth,
+                    rows: table.querySelectorAll('tbody tr').length,
+                    cells: [...document.querySelectorAll('td, th')].map(c => c.textContent.trim())};
+        }""")
+        assert size["rows"] > 40
+        assert size["table"] <= size["column"] and size["scroll"] <= size["box"], size
+        assert not [c for c in size["cells"] if c.lower() == "nan"]
+        browser.close()

@@ -7,7 +7,10 @@ after its ``parameters`` cell. Then:
   in ``book/results/<stem>.json``;
 - ``ch.figure(fig, name)`` writes ``book/figures/<stem>/<name>.png`` and ``.svg``
   and shows the figure with links to both;
-- ``ch.table(df, name)`` writes ``book/tables/<stem>/<name>.csv`` and shows it;
+- ``ch.show_parameters()`` says in one sentence which parameters the page ran with;
+- ``ch.table(df, name, caption)`` writes ``book/tables/<stem>/<name>.csv`` (unrounded) and shows it, as
+  :mod:`robo.book.tables` renders it; ``ch.download(df, name, caption)`` writes it and offers it for
+  download only;
 - ``ch.save()`` (the last cell) writes the results file, atomically.
 """
 from __future__ import annotations
@@ -44,6 +47,13 @@ def _plain(value):
     if isinstance(value, (list, tuple, np.ndarray)):
         return [_plain(v) for v in value]
     return value
+
+
+def _shown(value) -> str:
+    """A parameter's value as the parameters sentence shows it."""
+    if isinstance(value, str):
+        return value or "(none)"
+    return repr(value)
 
 
 class Chapter:
@@ -100,14 +110,55 @@ class Chapter:
         rel = f"figures/{self.stem}/{name}"
         display(Markdown(f"Download: {{download}}`PNG <{rel}.png>` · {{download}}`SVG <{rel}.svg>`"))
 
-    def table(self, df, name: str, index: bool = False):
-        """Save ``df`` as CSV, then show it with a link to the file."""
+    def parameters_sentence(self) -> str:
+        """The parameters this page ran with, in one Markdown sentence; those set to other than their defaults
+        say so."""
+        spec = chapter_spec(self.stem)
+        if not spec.parameters:
+            return "This page has no parameters."
+        parts, changed = [], 0
+        for p in spec.parameters:
+            value, default = self.params[p.name], p.check(p.default)
+            part = f"`{p.name}` = {_shown(value)}"
+            if value != default:
+                part, changed = f"**{part}** (default {_shown(default)})", changed + 1
+            parts.append(part)
+        listed = ", ".join(parts)
+        if not changed:
+            return f"This page ran with its default parameters: {listed}."
+        return (f"This page ran with {listed}; the {'one' if changed == 1 else changed} in bold "
+                f"{'was' if changed == 1 else 'were'} set, the others are defaults.")
+
+    def show_parameters(self) -> None:
+        """Show :meth:`parameters_sentence` (the parameters cell itself is folded)."""
         from IPython.display import Markdown, display
+        display(Markdown(self.parameters_sentence()))
+
+    def table(self, df, name: str, caption: str, *, decimals: int | None = None, index: bool = False,
+              formats: dict | None = None, badge: str | None = None, notes: str | None = None):
+        """Save ``df`` as CSV (unrounded), then show it under ``caption`` with a link to the file.
+
+        Floats are shown at ``decimals`` places, missing values as a dash; ``index`` shows (and saves) the
+        index; ``formats``, ``badge`` and ``notes`` as :func:`robo.book.tables.html` takes them.
+        """
+        from IPython.display import Markdown, display
+
+        from robo.book import tables
+        key = f"{self.stem}-{name}"
+        shown = tables.Shown(tables.html(df, caption, key, decimals, index, formats, badge, notes),
+                             tables.text(df, caption, decimals, index, formats, notes))
         paths.write_atomic(paths.tables(self.stem) / f"{name}.csv", df.to_csv(index=index))
-        import pandas as pd
-        with pd.option_context("display.max_colwidth", None):  # notes and layouts in full
-            display(df)
+        display(shown)
         display(Markdown(f"Download: {{download}}`CSV <tables/{self.stem}/{name}.csv>`"))
+
+    def download(self, df, name: str, caption: str, index: bool = False):
+        """Save ``df`` as CSV and offer it for download, without showing it: ``caption`` says what it is."""
+        from IPython.display import Markdown, display
+        if not isinstance(caption, str) or not caption.strip():
+            raise ValueError("a table needs a caption that says what it is")
+        paths.write_atomic(paths.tables(self.stem) / f"{name}.csv", df.to_csv(index=index))
+        rows = f"{len(df):,} row{'s' if len(df) != 1 else ''}"
+        display(Markdown(f"{caption}, {rows}: {{download}}`CSV <tables/{self.stem}/{name}.csv>`"))
 
     def _note_stand_ins(self) -> None:
         """For the scorecard: what a number resting on a lost, unreconstructed world came to here."""

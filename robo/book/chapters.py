@@ -228,6 +228,7 @@ CHAPTERS = (
     )),
     ChapterSpec("one-block", "One-block environments (Sect. 9.2)", SETTINGS),
     ChapterSpec("two-block", "Two-block environments (Sect. 9.3)", SETTINGS + (SCOPE,)),
+    ChapterSpec("explore", "Explore the worlds of one and two blocks", SETTINGS),
     ChapterSpec("three-block", "Three-block environments (beyond the paper)", SETTINGS + (
         Parameter("family", "random:3:500:0", _family,
                   "the family: a sample of three-block worlds by default, three-block for all 41,664"),

@@ -84,3 +84,11 @@ def subgroup_verdict(counts: pd.DataFrame, published: int) -> str:
         return f"no subgroup of it gives {published}"
     many = len(hits) > 1
     return f"the subgroup{'s' if many else ''} {', '.join(hits)} give{'' if many else 's'} {published}"
+
+
+def survey_phrases(summary: dict) -> dict:
+    """The explore chapter's verdict on a :func:`robo.paper.survey.summary`: ``two_over_one_verdict`` says
+    whether the best two-block world's policy scores "above" (or "not above") the best one-block world over the
+    one-block family."""
+    above = summary["best_two_block_over_one_block"] > summary["best_one_block"]
+    return {"two_over_one_verdict": "above" if above else "not above"}

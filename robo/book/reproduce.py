@@ -128,6 +128,10 @@ def execute(stem: str, params: dict, commit: str, versions: dict, progress: bool
             _report(stem, out, e)
             raise ChapterFailed(f"chapter {stem} failed: {e.ename}: {e.evalue}".splitlines()[0]) from None
         nb = nbformat.read(out, as_version=4)
+        for cell in nb.cells:  # papermill's cell of the parameters set is folded, like the parameters cell
+            tags = cell.metadata.setdefault("tags", [])
+            if "injected-parameters" in tags and "hide-input" not in tags:
+                tags.append("hide-input")
         nb.cells.append(provenance_cell(nb, commit, versions))
         nbformat.write(nb, out)
         os.replace(out, target)

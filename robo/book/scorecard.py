@@ -23,6 +23,14 @@ STATUSES = ("exact", "close", "differs", "not-reproducible")
 SHOWN_DECIMALS = 3  # the scorecard page rounds reproduced values to this; book/scorecard.csv does not
 
 
+def shown_number(x) -> str:
+    """A number as the scorecard page shows it: a whole number without decimals, any other at SHOWN_DECIMALS."""
+    return f"{x:.0f}" if float(x).is_integer() else f"{x:.{SHOWN_DECIMALS}f}"
+
+
+FORMATS = {column: shown_number for column in ("published", "reproduced", "abs_diff")}  # for Chapter.table
+
+
 def load_results() -> dict:
     """Every chapter's results file, by stem."""
     out = {}
