@@ -8,7 +8,7 @@ from test_scorecard import results as scorecard_results
 
 from robo.book import tables
 from robo.book.chapter import Chapter
-from robo.book.scorecard import FORMATS, scorecard
+from robo.book.scorecard import SHOWN_DECIMALS, scorecard
 
 
 def frame():
@@ -20,6 +20,11 @@ def frame():
 
 def cells(html):
     return [re.sub(r"<[^>]+>", "", c).strip() for c in re.findall(r"<t[dh][^>]*>(.*?)</t[dh]>", html, re.S)]
+
+
+def test_whole_floats_show_as_integers_the_others_at_the_places_asked():
+    shown = cells(tables.html(pd.DataFrame({"x": [100.0, 0.5, 2 / 3, np.nan], "n": [1, 2, 3, 4]}), "c", "k", 3))
+    assert shown == ["x", "n", "100", "1", "0.500", "2", "0.667", "3", "—", "4"]
 
 
 def test_a_table_has_its_caption_no_index_and_a_dash_for_a_missing_value():
@@ -74,7 +79,7 @@ def test_chapter_table_writes_the_csv_unrounded(tmp_path, monkeypatch, capsys):
 def test_the_scorecard_shows_whole_numbers_whole_and_no_nan():
     table = scorecard(scorecard_results(extension={"B1_reconstructed": False}))
     assert table.reproduced.isna().any()
-    out = tables.html(table, "Every published number beside ours", "s", formats=FORMATS, badge="status",
+    out = tables.html(table, "Every published number beside ours", "s", decimals=SHOWN_DECIMALS, badge="status",
                       notes="note")
     shown = cells(out)
     assert "NaN" not in out and "nan" not in shown and "—" in shown

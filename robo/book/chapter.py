@@ -135,18 +135,19 @@ class Chapter:
         display(Markdown(self.parameters_sentence()))
 
     def table(self, df, name: str, caption: str, *, decimals: int | None = None, index: bool = False,
-              formats: dict | None = None, badge: str | None = None, notes: str | None = None):
+              badge: str | None = None, notes: str | None = None):
         """Save ``df`` as CSV (unrounded), then show it under ``caption`` with a link to the file.
 
         Floats are shown at ``decimals`` places, missing values as a dash; ``index`` shows (and saves) the
-        index; ``formats``, ``badge`` and ``notes`` as :func:`robo.book.tables.html` takes them.
+        index; ``badge`` and ``notes`` name the columns shown as badges and as numbered notes
+        (:func:`robo.book.tables.html`).
         """
         from IPython.display import Markdown, display
 
         from robo.book import tables
         key = f"{self.stem}-{name}"
-        shown = tables.Shown(tables.html(df, caption, key, decimals, index, formats, badge, notes),
-                             tables.text(df, caption, decimals, index, formats, notes))
+        shown = tables.Shown(tables.html(df, caption, key, decimals, index, badge, notes),
+                             tables.text(df, caption, decimals, index, notes))
         paths.write_atomic(paths.tables(self.stem) / f"{name}.csv", df.to_csv(index=index))
         display(shown)
         display(Markdown(f"Download: {{download}}`CSV <tables/{self.stem}/{name}.csv>`"))

@@ -20,15 +20,8 @@ from robo.book.chapters import chapter as chapter_spec
 from robo.paper.published import FIGURE_OF, PUBLISHED, Published, join_and
 
 STATUSES = ("exact", "close", "differs", "not-reproducible")
-SHOWN_DECIMALS = 3  # the scorecard page rounds reproduced values to this; book/scorecard.csv does not
+SHOWN_DECIMALS = 3  # the scorecard page shows values that are not whole at this many places; its CSV does not round
 
-
-def shown_number(x) -> str:
-    """A number as the scorecard page shows it: a whole number without decimals, any other at SHOWN_DECIMALS."""
-    return f"{x:.0f}" if float(x).is_integer() else f"{x:.{SHOWN_DECIMALS}f}"
-
-
-FORMATS = {column: shown_number for column in ("published", "reproduced", "abs_diff")}  # for Chapter.table
 
 
 def load_results() -> dict:

@@ -2,16 +2,15 @@
 
 :func:`html` renders a DataFrame for the page; ``book/_static/robo.css`` lays it out, so that every table
 fits its column the same way: text wraps, and a table too wide or too long scrolls inside its box. Floats
-are shown at ``decimals`` places (the CSV for download keeps them unrounded); one column may be shown as
-badges (``badge``, such as the scorecard's status) and one as numbered notes under the table (``notes``),
-identical notes sharing a number. :class:`Shown` carries the HTML and a plain-text version for other
-outputs than HTML.
+are shown at ``decimals`` places, whole ones as integers (the CSV for download keeps them unrounded). One
+column may be shown as badges (``badge``, such as the scorecard's status) and one as numbered notes under
+the table (``notes``), identical notes sharing a number. :class:`Shown` carries the HTML and a plain-text
+version for outputs other than HTML.
 """
 from __future__ import annotations
 
 import html as _html
 import re
-from collections.abc import Callable
 
 import numpy as np
 import pandas as pd
@@ -23,8 +22,12 @@ LONG_ROWS = 50  # longer tables scroll inside a box of bounded height (class rob
 
 
 def _number(decimals):
+    """How a value is shown: a whole float as an integer (counts are floats once a value is missing), any other
+    float at ``decimals`` places (six significant digits if None), anything else as text."""
     def show(x):
         if isinstance(x, (float, np.floating)):
+            if float(x).is_integer() and abs(x) < 1e15:
+                return f"{x:.0f}"
             return f"{x:.{decimals}f}" if decimals is not None else f"{x:.6g}"
         return str(x)
     return show
@@ -66,24 +69,21 @@ def numbered_notes(values) -> tuple[list[int | None], list[str]]:
 
 
 def html(df: pd.DataFrame, caption: str, key: str, decimals: int | None = None, index: bool = False,
-         formats: dict[str, Callable] | None = None, badge: str | None = None, notes: str | None = None) -> str:
+         badge: str | None = None, notes: str | None = None) -> str:
     """The table as HTML: a ``figure.robo-table`` with its caption, the table, and its notes if any.
 
     A table of more than :data:`LONG_ROWS` rows scrolls inside a box of bounded height.
 
-    ``key`` names it on the page (its id and its notes' anchors); ``formats`` maps columns to functions
-    that show a value as text (the others: floats at ``decimals`` places); ``index`` shows the index, as the
-    first column(s).
+    ``key`` names it on the page (its id and its notes' anchors); ``index`` shows the index, as the first
+    column(s).
     """
     df = _columns(df, index)
-    _check(df, caption, [badge, notes, *(formats or {})])
+    _check(df, caption, [badge, notes])
     numbers, texts = numbered_notes(df[notes]) if notes is not None else ([], [])
     if notes is not None:
         df[notes] = numbers
     text_columns = [c for c in df.columns if not pd.api.types.is_numeric_dtype(df[c]) and c != notes]
     styler = Styler(df, uuid=slug(key), cell_ids=False).format(_number(decimals), na_rep=MISSING, escape="html")
-    for column, show in (formats or {}).items():
-        styler = styler.format(show, subset=[column], na_rep=MISSING, escape="html")
     if badge is not None:
         styler = styler.format(lambda v: f'<span class="robo-badge robo-badge-{slug(v)}">{v}</span>',
                                subset=[badge], na_rep=MISSING, escape="html")
@@ -106,7 +106,7 @@ def html(df: pd.DataFrame, caption: str, key: str, decimals: int | None = None, 
 
 
 def text(df: pd.DataFrame, caption: str, decimals: int | None = None, index: bool = False,
-         formats: dict[str, Callable] | None = None, notes: str | None = None) -> str:
+         notes: str | None = None) -> str:
     """The table as plain text, with its caption and notes, for outputs other than HTML."""
     df = _columns(df, index)
     numbers, texts = numbered_notes(df[notes]) if notes is not None else ([], [])
@@ -114,8 +114,6 @@ def text(df: pd.DataFrame, caption: str, decimals: int | None = None, index: boo
         df[notes] = ["" if n is None else f"[{n}]" for n in numbers]
     shown = df.astype(object).map(lambda v: MISSING if v is None or (isinstance(v, float) and np.isnan(v))
                                   else _number(decimals)(v))
-    for column, show in (formats or {}).items():
-        shown[column] = [MISSING if pd.isna(v) else show(v) for v in df[column]]
     lines = [caption, shown.to_string(index=False)]
     lines += [f"[{i}] {t}" for i, t in enumerate(texts, 1)]
     return "\n".join(lines)
