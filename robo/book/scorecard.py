@@ -20,7 +20,8 @@ from robo.book.chapters import chapter as chapter_spec
 from robo.paper.published import FIGURE_OF, PUBLISHED, Published, join_and
 
 STATUSES = ("exact", "close", "differs", "not-reproducible")
-SHOWN_DECIMALS = 3  # the scorecard page rounds reproduced values to this; book/scorecard.csv does not
+SHOWN_DECIMALS = 3  # the scorecard page shows values that are not whole at this many places; its CSV does not round
+
 
 
 def load_results() -> dict:
