@@ -25,4 +25,6 @@ parts:
       - file: book/performance
   - caption: Using robo
     chapters:
+      - file: book/explore
       - file: book/rerun
+      - file: book/build

@@ -55,6 +55,11 @@ def tables(stem: str) -> Path:
     return book() / "tables" / stem
 
 
+def static() -> Path:
+    """The book's own static files (``book/_static``): its CSS and scripts, and the data the explorer reads."""
+    return book() / "_static"
+
+
 def cache() -> Path:
     """The one cache root: ``$ROBO_CACHE`` if set, else ``<root>/.cache/robo``."""
     return Path(os.environ["ROBO_CACHE"]).resolve() if os.environ.get("ROBO_CACHE") else root() / ".cache" / "robo"
@@ -71,6 +76,21 @@ def build() -> Path:
 
 def html() -> Path:
     return build() / "html"
+
+
+def singlehtml() -> Path:
+    """The whole book on one HTML page, which the PDF is printed from."""
+    return build() / "singlehtml"
+
+
+def pdf() -> Path:
+    """The whole book as one PDF (``make pdf``); the HTML site holds a copy at its root, :func:`site_pdf`."""
+    return build() / "pdf" / "robo.pdf"
+
+
+def site_pdf() -> Path:
+    """The PDF's copy in the HTML site, which the landing page links to."""
+    return html() / pdf().name
 
 
 def reports() -> Path:

@@ -3,8 +3,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from robo.blockworld.families import parse_family
-from robo.paper import analysis, experiments
+from robo.paper import analysis, experiments, interpretations
 from robo.paper.interpretations import (
     BY_KEY,
     DEFAULTS,
@@ -60,14 +59,35 @@ def test_the_grid_scores_the_paper_s_numbers_typed_here():
     assert TARGETS["two_block_realizations"].quantity == "distinct two-block realizations up to a mirror"
 
 
-def test_default_reading_matches_the_numbers_it_was_chosen_on_and_ranks_as_the_chapter_does():
+# The tests that rank the two-block family share one worker (pytest-xdist) and, in it, one ranking per
+# fingerprint (interpretations._STAGES) and the defaults' ranking (the two_block_ranking fixture).
+@pytest.mark.xdist_group("two-block")
+def test_default_reading_matches_the_numbers_it_was_chosen_on_and_ranks_as_the_chapter_does(two_block_ranking):
     values = measure(DEFAULTS)
     assert all(TARGETS[k].matches(values[k]) for k in CHOSEN_ON)
-    ours = analysis.extremes(experiments.rank(parse_family("two-block"), **settings(DEFAULTS)))
+    ours = analysis.extremes(two_block_ranking)
     assert {target: values[target] for target in TWO_BLOCK.values()} == {t: ours[k] for k, t in TWO_BLOCK.items()}
     assert values["two_block_realizations"] <= values["two_block_distinct"]
 
 
+@pytest.mark.xdist_group("two-block")
+def test_combinations_that_coincide_share_their_rankings(monkeypatch):
+    ranked, counted = [], []
+    table, counts = experiments.Trained.table, experiments.realization_counts
+    monkeypatch.setattr(experiments.Trained, "table", lambda self: ranked.append(self.name) or table(self))
+    monkeypatch.setattr(experiments, "realization_counts", lambda R: counted.append(R) or counts(R))
+    same = [DEFAULTS, {**DEFAULTS, "estimate": "all"}, {**DEFAULTS, "ties": "value-iteration"}]
+    grid = score(same)
+    # at most once each (none if an earlier test of this worker ranked the defaults): they share every one
+    assert len(ranked) == len(set(ranked)) <= 2 and len(counted) <= 1
+    alone = measure(DEFAULTS)
+    assert all(row_of(grid, reading)[key] == value for reading in same for key, value in alone.items())
+    fresh = interpretations._Stages()  # and without what this worker computed before, the same numbers
+    assert all(fresh.realization_counts(settings(r)) == (alone["two_block_distinct"], alone["two_block_realizations"])
+               for r in same)
+
+
+@pytest.mark.xdist_group("two-block")
 def test_literal_reading_does_not():
     table = score([DEFAULTS, LITERAL])
     assert list(table.default) == [True, False] and table.matches.iloc[1] < table.matches.iloc[0]
@@ -83,6 +103,17 @@ def test_the_peak_is_scored_for_the_best_combinations_only():
     assert table.peak_blocks.iloc[0] == analysis.mean_peak(runs) and np.isnan(table.peak_blocks.iloc[1])
     with pytest.raises(ValueError, match="peak needs exactly max_blocks, worlds_per_count, runs, seed"):
         score([DEFAULTS], peak={"runs": 2})
+
+
+def test_combinations_whose_runs_coincide_share_one_peak_experiment(monkeypatch):
+    setup = dict(max_blocks=3, worlds_per_count=2, runs=2, seed=1)
+    readings = [DEFAULTS, {**DEFAULTS, "estimate": "all"}, {**DEFAULTS, "lateral": "sidestep"}]
+    expected = [analysis.mean_peak(experiments.how_many_blocks(**setup, **settings(r))) for r in readings]
+    calls = []
+    run = experiments.how_many_blocks
+    monkeypatch.setattr(experiments, "how_many_blocks", lambda **kwargs: calls.append(kwargs) or run(**kwargs))
+    assert interpretations._peaks(readings, 0.95, setup, cached=False) == expected
+    assert [c["options"] for c in calls] == [settings(r)["options"] for r in (readings[0], readings[2])]
 
 
 def fake_scores(values, n_rows=None):

@@ -179,3 +179,11 @@ def selection_summary(table: pd.DataFrame) -> str:
             f"and the worlds with the most states {most:.3f}: the {first} choice "
             f"{'is best' if order[0][1] > order[1][1] else 'ties for best'}. The greedy choice's first world is "
             f"{format_cells(table[(table.rule == 'greedy') & (table.m == 1)].blocks.iloc[0])}.")
+
+
+def survey_phrases(summary: dict) -> dict:
+    """The explore chapter's verdict on a :func:`robo.paper.survey.summary`: ``two_over_one_verdict`` says
+    whether the best two-block world's policy scores "above" (or "not above") the best one-block world over the
+    one-block family."""
+    above = summary["best_two_block_over_one_block"] > summary["best_one_block"]
+    return {"two_over_one_verdict": "above" if above else "not above"}

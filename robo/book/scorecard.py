@@ -20,7 +20,8 @@ from robo.book.chapters import chapter as chapter_spec
 from robo.paper.published import FIGURE_OF, PUBLISHED, Published, join_and
 
 STATUSES = ("exact", "close", "differs", "not-reproducible")
-SHOWN_DECIMALS = 3  # the scorecard page rounds reproduced values to this; book/scorecard.csv does not
+SHOWN_DECIMALS = 3  # the scorecard page shows values that are not whole at this many places; its CSV does not round
+
 
 
 def load_results() -> dict:
@@ -62,8 +63,9 @@ def non_default_runs(results: dict) -> dict:
         recorded = _chapter_results(results, stem).get("parameters")
         if recorded is None:
             raise ValueError(f"scorecard: chapter {stem}'s results file records no parameters")
-        changed = [f"{q.name}={recorded[q.name]} (default {q.default})" for q in chapter_spec(stem).parameters
-                   if q.name in recorded and recorded[q.name] != q.check(q.default)]
+        spec = chapter_spec(stem)
+        changed = [f"{name}={value} (default {spec.parameter(name).default})"
+                   for name, value in spec.changed(recorded).items()]
         if changed:
             out[stem] = "run with " + ", ".join(changed)
     return out
