@@ -379,6 +379,25 @@ def test_gap_phrases():
     assert "gradient policy falls below the best single world by 25% of the gap" in verdict
 
 
+def test_the_full_curve_is_the_chapters_parameters_and_the_page_says_what_it_ran():
+    from robo.book.chapters import chapter
+    declared = {p.name: p for p in chapter("several-environments").parameters}
+    assert set(sx.FULL_CURVE) <= set(declared)
+    for name, value in sx.FULL_CURVE.items():
+        assert declared[name].check(str(value)) is not None and value != declared[name].default
+    command = sx.full_command()
+    assert command.startswith("robo reproduce --only several-environments -p ")
+    assert all(f"-p {k} {v}" in command for k, v in sx.FULL_CURVE.items())
+    page = {k: declared[k].default for k in sx.FULL_CURVE}
+    scope = prose.curve_scope(page, sx.FULL_CURVE, command)
+    assert f"m up to {page['max_train_worlds']} in {page['draws']} draws" in scope and f"`{command}`" in scope
+    assert "(20,000 steps per Q-learner)" in scope
+    full = {**sx.FULL_CURVE, "curve_methods": ",".join(reversed(sx.FULL_CURVE["curve_methods"].split(",")))}
+    assert prose.curve_scope(full, sx.FULL_CURVE, command).startswith("This page runs the full curve: m up to 256")
+    without_q = prose.curve_scope({**page, "curve_methods": "several"}, sx.FULL_CURVE, command)
+    assert "with several, so that" in without_q
+
+
 def test_plots_return_axes():
     import matplotlib
     matplotlib.use("Agg")

@@ -396,9 +396,10 @@ def _bands(ax, rows: pd.DataFrame, label: str, **style):
 
 
 def _by_m(ax, ylabel: str):
-    from matplotlib.ticker import ScalarFormatter
+    from matplotlib.ticker import FuncFormatter, NullFormatter
     ax.set_xscale("log", base=2)
-    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("training worlds m")
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)

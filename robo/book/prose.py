@@ -187,3 +187,21 @@ def survey_phrases(summary: dict) -> dict:
     one-block family."""
     above = summary["best_two_block_over_one_block"] > summary["best_one_block"]
     return {"two_over_one_verdict": "above" if above else "not above"}
+
+
+def _curve_run(run: dict) -> str:
+    methods = run["curve_methods"].split(",")
+    named = ", ".join(methods[:-1]) + f" and {methods[-1]}" if len(methods) > 1 else methods[0]
+    steps = f" ({int(run['steps']):,} steps per Q-learner)" if "q-learning" in methods else ""
+    return f"m up to {int(run['max_train_worlds'])} in {int(run['draws'])} draws with {named}{steps}"
+
+
+def curve_scope(run: dict, full: dict, command: str) -> str:
+    """What the train-test curve of the page ran (``run``: its ``max_train_worlds``, ``draws``, ``curve_methods``
+    and ``steps``) against the full curve (``full``, run by ``command``)."""
+    same = all(set(str(run[k]).split(",")) == set(str(v).split(",")) if k == "curve_methods" else
+               int(run[k]) == int(v) for k, v in full.items())
+    if same:
+        return f"This page runs the full curve: {_curve_run(full)}."
+    return (f"This page runs {_curve_run(run)}, so that the book builds in minutes. The full curve, "
+            f"{_curve_run(full)}, is `{command}`.")
