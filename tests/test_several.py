@@ -379,6 +379,27 @@ def test_gap_phrases():
     assert "gradient policy falls below the best single world by 25% of the gap" in verdict
 
 
+def test_counts_and_starts_read_in_the_singular_and_plural():
+    assert prose.count(1, "step") == "1 step" and prose.count(4, "step") == "4 steps"
+    assert prose.ascent_starts(0) == "from the uniform policy alone"
+    assert prose.ascent_starts(1).endswith("1 random one") and prose.ascent_starts(2).endswith("2 random ones")
+    assert prose.gradient_starts([17.0]) == "its one start"
+    assert prose.gradient_starts([17.0, 16.5]) == "the best of its 2 starts: 17.000, 16.500"
+
+
+def test_the_q_learning_summary_counts_where_it_is_below():
+    import pandas as pd
+    rows = [{"method": k, "m": m, "quantity": "test", "mean": u, "low": u - 1, "high": u + 1}
+            for k, us in (("q-learning", (1.0, 3.0)), ("several", (2.0, 2.5))) for m, u in zip((1, 2), us)]
+    table = pd.DataFrame(rows)
+    assert "highest at m = 2: 3.000 (2.000 to 4.000)" in prose.q_learning_summary(table, 100)
+    assert "at 1 of the 2 training set sizes" in prose.q_learning_summary(table, 100)
+    above = table.assign(mean=np.where(table.method == "several", 0.0, table["mean"]))
+    assert "at none of the 2 training set sizes" in prose.q_learning_summary(above, 100)
+    below = table.assign(mean=np.where(table.method == "several", 9.0, table["mean"]))
+    assert "at every one of the 2 training set sizes" in prose.q_learning_summary(below, 100)
+
+
 def test_the_full_curve_is_the_chapters_parameters_and_the_page_says_what_it_ran():
     from robo.book.chapters import chapter
     declared = {p.name: p for p in chapter("several-environments").parameters}

@@ -86,6 +86,24 @@ def subgroup_verdict(counts: pd.DataFrame, published: int) -> str:
     return f"the subgroup{'s' if many else ''} {', '.join(hits)} give{'' if many else 's'} {published}"
 
 
+def count(n: int, noun: str) -> str:
+    """``count(1, "step")`` is "1 step", ``count(4, "step")`` "4 steps"."""
+    return f"{int(n):,} {noun}{'' if int(n) == 1 else 's'}"
+
+
+def ascent_starts(restarts: int) -> str:
+    """Where gradient ascent starts: the uniform policy and ``restarts`` random ones."""
+    if not restarts:
+        return "from the uniform policy alone"
+    return f"from the uniform policy and from {restarts} random {'one' if restarts == 1 else 'ones'}"
+
+
+def gradient_starts(utilities) -> str:
+    """What each start of gradient ascent reached, the first being the uniform policy's."""
+    u = [f"{x:.3f}" for x in utilities]
+    return "its one start" if len(u) == 1 else f"the best of its {len(u)} starts: {', '.join(u)}"
+
+
 def gap_phrase(share: float) -> str:
     """How much of the gap between the best single world and the ceiling a share (of ``gap_closed``) closes."""
     if not np.isfinite(share):
@@ -162,8 +180,10 @@ def q_learning_summary(intervals: pd.DataFrame, steps: int) -> str:
     several = intervals[(intervals.method == "several") & (intervals.quantity == "test")].set_index("m")
     if not several.empty:
         below = int((q["mean"] < several["mean"].reindex(q.index)).sum())
-        text += (f"; it is below the several-environments policy trained on the same worlds at {below} of the "
-                 f"{len(q)} training set sizes")
+        where = {0: f"at none of the {count(len(q), 'training set size')}",
+                 len(q): f"at every one of the {count(len(q), 'training set size')}"}.get(
+            below, f"at {below} of the {count(len(q), 'training set size')}")
+        text += f"; it is below the several-environments policy trained on the same worlds {where}"
     return text + "."
 
 
