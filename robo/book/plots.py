@@ -414,9 +414,10 @@ def train_test(intervals: pd.DataFrame, method: str, ax=None):
     ax = axes(ax, (5, 3.6))
     rows = intervals[intervals.method == method]
     labels = {"train": "train", "test": "test (whole family)", "outside": "outside the training set"}
+    colors = {"train": "0.2", "test": "#9467bd", "outside": "#8c564b"}  # not the methods' colours
     for quantity, label in labels.items():
-        _bands(ax, rows[rows.quantity == quantity], label)
-    ax.set_title(method, fontsize=9)
+        _bands(ax, rows[rows.quantity == quantity], label, color=colors[quantity])
+    ax.set_title(f"{method}: train and test", fontsize=9)
     return _by_m(ax, "utility")
 
 
