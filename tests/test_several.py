@@ -443,7 +443,7 @@ def test_the_chapter_writes_the_one_block_results(small_book):
     intro = json.loads((small_book / "book" / "results" / "intro.json").read_text())
     assert intro["several_verdict"] == prose.several_verdict(results)
     html = (small_book / "_build" / "html" / "book" / "several-environments.html").read_text()
-    assert "curve.png" in html and "several_verdict" not in html
+    assert "curve.png" in html and f"policy closes {results['several_gap_closed']:.0%} of the gap" in html
     scorecard = (small_book / "book" / "scorecard.csv").read_text()
     assert "one_block_several" not in scorecard and "several-environments" not in scorecard
 
