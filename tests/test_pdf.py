@@ -16,6 +16,8 @@ import pytest
 import yaml
 from conftest import REPO
 
+from robo.book import tables
+
 MIN_PAGES = 20
 
 
@@ -95,7 +97,8 @@ def test_pdftotext_finds_the_scorecards_numbers(printed):
     table = text[start:end]
     shown = pd.read_csv(root / "book" / "scorecard.csv")
     decimals = results["decimals"]
-    values = [f"{v:.{decimals}f}" if pd.notna(v) else "NaN" for v in pd.concat([shown.published, shown.reproduced])]
+    show = tables.shown_as(decimals)  # as the page shows them; a missing value is a dash
+    values = [show(v) for v in pd.concat([shown.published, shown.reproduced]) if pd.notna(v)]
     for value in dict.fromkeys(values):
         found = len(re.findall(rf"(?<![\d.]){re.escape(value)}(?![\d])", table))
         assert found >= values.count(value), f"{value}: {found} times in the table, in {values.count(value)} rows"

@@ -21,7 +21,7 @@ MAX_ROWS = 1000  # longer tables are offered for download only (Chapter.download
 LONG_ROWS = 50  # longer tables scroll inside a box of bounded height (class robo-long)
 
 
-def _number(decimals):
+def shown_as(decimals):
     """How a value is shown: a whole float as an integer (counts are floats once a value is missing), any other
     float at ``decimals`` places (six significant digits if None), anything else as text."""
     def show(x):
@@ -83,7 +83,7 @@ def html(df: pd.DataFrame, caption: str, key: str, decimals: int | None = None, 
     if notes is not None:
         df[notes] = numbers
     text_columns = [c for c in df.columns if not pd.api.types.is_numeric_dtype(df[c]) and c != notes]
-    styler = Styler(df, uuid=slug(key), cell_ids=False).format(_number(decimals), na_rep=MISSING, escape="html")
+    styler = Styler(df, uuid=slug(key), cell_ids=False).format(shown_as(decimals), na_rep=MISSING, escape="html")
     if badge is not None:
         styler = styler.format(lambda v: f'<span class="robo-badge robo-badge-{slug(v)}">{v}</span>',
                                subset=[badge], na_rep=MISSING, escape="html")
@@ -113,7 +113,7 @@ def text(df: pd.DataFrame, caption: str, decimals: int | None = None, index: boo
     if notes is not None:
         df[notes] = ["" if n is None else f"[{n}]" for n in numbers]
     shown = df.astype(object).map(lambda v: MISSING if v is None or (isinstance(v, float) and np.isnan(v))
-                                  else _number(decimals)(v))
+                                  else shown_as(decimals)(v))
     lines = [caption, shown.to_string(index=False)]
     lines += [f"[{i}] {t}" for i, t in enumerate(texts, 1)]
     return "\n".join(lines)
