@@ -40,14 +40,18 @@ def code_digest(source: str) -> str:
     return hashlib.sha256(ast.dump(tree).encode()).hexdigest()
 
 
-@lru_cache(maxsize=1)
-def code_hash() -> str:
-    """The one code hash: :func:`code_digest` of every module of :data:`NUMERIC`, and the package data's bytes."""
+@lru_cache(maxsize=2)
+def code_hash(data: bool = True) -> str:
+    """The one code hash: :func:`code_digest` of every module of :data:`NUMERIC`, and the package data's bytes.
+
+    ``data=False`` leaves the package data out, for work that reads none of it and whose results are written
+    there (the search for the lost figures): regenerating the record must not orphan the chunks it was made of.
+    """
     package = paths.package()
     digest = hashlib.sha256()
     for path in sorted(p for sub in NUMERIC for p in (package / sub).rglob("*.py")):
         digest.update(f"{path.relative_to(package).as_posix()}:{code_digest(path.read_text())};".encode())
-    for path in sorted((package / "data").glob("*")):
+    for path in sorted((package / "data").glob("*")) if data else ():
         digest.update(path.name.encode() + b":" + hashlib.sha256(path.read_bytes()).digest())
     return digest.hexdigest()
 

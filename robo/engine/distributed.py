@@ -21,6 +21,10 @@ setting never reuses another run's chunks. Layout::
     run.json              the settings (the key's preimage) and the chunk layout
     policies.npz          the trained policies as distinct rows + row ids per state
     chunks/00012.npz      U block (K, w), |S_E| of its worlds (w,), seconds it took
+    sessions.json         each call that computed chunks: its wall time, scheduler, workers, load
+
+The machinery is :func:`run_chunks`, for any work cut into chunks (the search for
+the lost figures screens block layouts with it, :mod:`robo.paper.screen`).
 
 The scheduler is ``None`` or ``"local"`` (a :class:`~dask.distributed.LocalCluster`
 of worker processes on this machine, one per core unless ``workers`` says),
@@ -114,7 +118,7 @@ class Cost:
     chunks: int
     computed: int  # chunks computed by this call
     reused: int  # chunks found on disk
-    pairs: int  # (policy, world) pairs evaluated, K * C
+    pairs: int  # (policy, world) pairs evaluated, K * C (0 for other work in chunks)
     wall_seconds: float  # this call, start to finish
     task_seconds: float
     scheduler: str
@@ -264,48 +268,30 @@ def _manifest_matches(run_dir: Path, manifest: dict) -> bool:
     return True
 
 
-def _open_run(run_dir: Path, manifest: dict, policies) -> tuple[np.ndarray, np.ndarray]:
-    """Check or write ``run.json`` and ``policies.npz``; the policies as ``(rows, ids)``."""
-    if not _manifest_matches(run_dir, manifest):
-        paths.write_atomic(run_dir / "run.json", json.dumps(manifest, indent=1, sort_keys=True))
-    (run_dir / "chunks").mkdir(exist_ok=True)
-    stored = run_dir / "policies.npz"
-    if stored.exists():
-        try:
-            with np.load(stored) as z:
-                return z["rows"], z["ids"]
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
-            _unreadable(stored, e)
-    rows, ids = batch.distinct_rows(np.asarray(policies(), float))
-    if ids.shape[0] != manifest["policies"]:
-        raise RuntimeError(f"trained {ids.shape[0]} policies, planned {manifest['policies']}")
-    paths.write_atomic(stored, lambda f: np.savez(f, rows=rows, ids=ids))
-    return rows, ids
-
-
 def _chunk_path(run_dir: Path, i: int) -> Path:
     return run_dir / "chunks" / f"{i:05d}.npz"
 
 
-def _read_chunk(path: Path, K: int, w: int, report: bool = False):
-    """A finished chunk ``(U, n_states, seconds)``, or None if it is missing or not whole.
+def _load_chunk(path: Path, i: int, check=None, report: bool = False) -> dict | None:
+    """A finished chunk as a dict of arrays, or None if it is missing or not whole.
 
-    With ``report``, a chunk that exists but cannot be read (truncated, corrupt, of another shape) is
+    With ``report``, a chunk that exists but cannot be read (truncated, corrupt, or failing ``check``) is
     reported in one warning line and removed, so that it is computed again.
     """
     if not path.exists():
         return None
     try:
         with np.load(path) as z:
-            U, n_states, seconds = z["U"], z["n_states"], float(z["seconds"])
-        if U.shape != (K, w) or n_states.shape != (w,):
-            raise ValueError(f"shape {U.shape} where ({K}, {w}) was expected")
+            chunk = {k: z[k] for k in z.files}
+        float(chunk["seconds"])
+        if check is not None:
+            check(i, chunk)
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
         if report:
             _unreadable(path, e)
             path.unlink(missing_ok=True)
         return None
-    return U, n_states, seconds
+    return chunk
 
 
 def _unreadable(path: Path, error: Exception) -> None:
@@ -316,75 +302,173 @@ def _unreadable(path: Path, error: Exception) -> None:
 
 def _run(settings, policies, n_policies, evaluated, weight, options, reward, gamma, engine: Engine, worlds):
     """Evaluate the policies in every evaluated world, in chunks; the weighted means ``(K,)`` and |S_E| ``(C,)``."""
-    start = time.perf_counter()
     settings = _settings(settings, worlds, evaluated, options, reward, gamma, engine)
-    run_dir = Path(engine.run_dir) if engine.run_dir is not None else paths.runs() / run_key(settings)
     size = engine.chunk_worlds
     bounds = [(lo, min(lo + size, len(evaluated))) for lo in range(0, len(evaluated), size)]
-    manifest = {"settings": settings, "chunks": len(bounds), "policies": n_policies}
-    check_run_dir(run_dir)
-    # connect first, so that a scheduler that cannot be reached leaves nothing behind; not at all when done
-    done = _manifest_matches(run_dir, manifest) and all(_chunk_path(run_dir, i).exists() for i in range(len(bounds)))
-    with _scheduler(None if done else engine) as (client, where, threads), _locked(run_dir):
-        rows, ids = _open_run(run_dir, manifest, policies)
-        seconds = {}
-        for i, (lo, hi) in enumerate(bounds):
-            found = _read_chunk(_chunk_path(run_dir, i), n_policies, hi - lo, report=True)
-            if found is not None:
-                seconds[i] = found[2]
-        reused = len(seconds)
-        tasks = {i: tuple(evaluated[lo:hi]) for i, (lo, hi) in enumerate(bounds) if i not in seconds}
 
-        def save(i, U, n_states, secs):
-            paths.write_atomic(_chunk_path(run_dir, i), lambda f: np.savez(f, U=U, n_states=n_states, seconds=secs))
-            seconds[i] = secs
+    def check(i, chunk):
+        w = bounds[i][1] - bounds[i][0]
+        if chunk["U"].shape != (n_policies, w) or chunk["n_states"].shape != (w,):
+            raise ValueError(f"shape {chunk['U'].shape} where ({n_policies}, {w}) was expected")
 
-        if tasks and done:  # every chunk was on disk, but some could not be read: compute those here
-            where, threads = "this process (chunks found unreadable)", 1
-        if tasks:
-            from tqdm import tqdm
-            with tqdm(total=len(bounds), initial=reused, unit="chunk", desc="chunks", file=sys.stderr,
-                      disable=not engine.progress, mininterval=0.5 if sys.stderr.isatty() else 10) as bar:
-                _execute(client, tasks, (rows, ids, options, reward, gamma), save, bar.update)
+    def shared(run_dir):
+        return _open_policies(run_dir, n_policies, policies)
 
-        n_states = []
+    tasks = [(tuple(evaluated[lo:hi]), options, reward, gamma) for lo, hi in bounds]
+    cost = run_chunks(settings, tasks, _evaluate_task, engine, check=check, shared=shared,
+                      manifest={"policies": n_policies})
+    n_states = []
 
-        def blocks():  # in world order, one chunk at a time
-            for i, (lo, hi) in enumerate(bounds):
-                U, n, _ = _read_chunk(_chunk_path(run_dir, i), n_policies, hi - lo)
-                n_states.append(n)
-                yield U
+    def blocks():  # in world order, one chunk at a time
+        for chunk in read_chunks(cost.run_dir, len(bounds)):
+            n_states.append(chunk["n_states"])
+            yield chunk["U"]
 
-        u = batch.family_means(blocks(), weight)
-    cost = Cost(run_dir, len(bounds), len(tasks), reused, n_policies * len(evaluated), time.perf_counter() - start,
-                float(sum(seconds.values())), where, threads)
+    u = batch.family_means(blocks(), weight)
+    cost = dataclasses.replace(cost, pairs=n_policies * len(evaluated))
     return u, np.concatenate(n_states) if n_states else np.zeros(0, np.int64), cost
 
 
-def _execute(client, tasks: dict, shared: tuple, save, advance) -> None:
-    """Run ``evaluate_chunk`` on every task, calling ``save(i, ...)`` as each one finishes."""
-    rows, ids, options, reward, gamma = shared
+def _evaluate_task(rows, ids, worlds, options, reward, gamma) -> dict:
+    U, n_states, seconds = evaluate_chunk(rows, ids, worlds, options, reward, gamma)
+    return {"U": U, "n_states": n_states, "seconds": seconds}
+
+
+def _open_policies(run_dir: Path, n_policies: int, policies) -> tuple[np.ndarray, np.ndarray]:
+    """The run's trained policies as ``(rows, ids)``: read from ``policies.npz``, else trained and written."""
+    stored = run_dir / "policies.npz"
+    if stored.exists():
+        try:
+            with np.load(stored) as z:
+                return z["rows"], z["ids"]
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+            _unreadable(stored, e)
+    rows, ids = batch.distinct_rows(np.asarray(policies(), float))
+    if ids.shape[0] != n_policies:
+        raise RuntimeError(f"trained {ids.shape[0]} policies, planned {n_policies}")
+    paths.write_atomic(stored, lambda f: np.savez(f, rows=rows, ids=ids))
+    return rows, ids
+
+
+# --- Any work in resumable chunks: the run directory, its chunks, its sessions ------------------
+
+def run_chunks(settings: dict, tasks: Sequence[tuple], task, engine: Engine = Engine(), check=None, shared=None,
+               manifest: dict | None = None) -> Cost:
+    """``task(*shared(run_dir), *tasks[i])`` for every chunk ``i`` not yet on disk, each result kept as a file.
+
+    ``settings`` is everything that decides the numbers (with ``kind`` and ``worlds``, which name the run
+    directory, :func:`run_key`); a run directory holding other settings is refused. ``task`` returns a dict of
+    arrays with ``seconds`` among them; it is written to ``chunks/<i>.npz`` as it arrives, atomically.
+    ``check(i, chunk)`` raises ``ValueError`` if a stored chunk is not whole; a chunk that cannot be read is
+    reported in one warning line and computed again. ``shared``, called once in the locked run directory,
+    returns the arguments every task shares (sent to each worker once). Each call that computes a chunk
+    records its wall time, scheduler and the machine's load in ``sessions.json``. Read the chunks back with
+    :func:`read_chunks`.
+    """
+    start = time.perf_counter()
+    run_dir = Path(engine.run_dir) if engine.run_dir is not None else paths.runs() / run_key(settings)
+    manifest = {"settings": settings, "chunks": len(tasks), **(manifest or {})}
+    check_run_dir(run_dir)
+    # connect first, so that a scheduler that cannot be reached leaves nothing behind; not at all when done
+    done = _manifest_matches(run_dir, manifest) and all(_chunk_path(run_dir, i).exists() for i in range(len(tasks)))
+    with _scheduler(None if done else engine) as (client, where, threads), _locked(run_dir):
+        if not _manifest_matches(run_dir, manifest):
+            paths.write_atomic(run_dir / "run.json", json.dumps(manifest, indent=1, sort_keys=True))
+        (run_dir / "chunks").mkdir(exist_ok=True)
+        common = tuple(shared(run_dir)) if shared is not None else ()
+        seconds = {}
+        for i in range(len(tasks)):
+            found = _load_chunk(_chunk_path(run_dir, i), i, check, report=True)
+            if found is not None:
+                seconds[i] = float(found["seconds"])
+        reused = len(seconds)
+        todo = {i: tasks[i] for i in range(len(tasks)) if i not in seconds}
+        if todo and done:  # every chunk was on disk, but some could not be read: compute those here
+            where, threads = "this process (chunks found unreadable)", 1
+        session = _Session(run_dir, where, threads)
+
+        def save(i, chunk):
+            paths.write_atomic(_chunk_path(run_dir, i), lambda f: np.savez(f, **chunk))
+            seconds[i] = float(chunk["seconds"])
+            session.record(computed=len(seconds) - reused)
+
+        if todo:
+            from tqdm import tqdm
+            with tqdm(total=len(tasks), initial=reused, unit="chunk", desc="chunks", file=sys.stderr,
+                      disable=not engine.progress, mininterval=0.5 if sys.stderr.isatty() else 10) as bar:
+                _execute(client, task, todo, common, save, bar.update)
+    return Cost(run_dir, len(tasks), len(todo), reused, 0, time.perf_counter() - start,
+                float(sum(seconds.values())), where, threads)
+
+
+def read_chunks(run_dir: Path, n_chunks: int):
+    """The chunks of a finished :func:`run_chunks`, in order, one dict of arrays at a time."""
+    for i in range(n_chunks):
+        with np.load(_chunk_path(Path(run_dir), i)) as z:
+            yield {k: z[k] for k in z.files}
+
+
+def sessions(run_dir: Path) -> list[dict]:
+    """What each call of :func:`run_chunks` that computed chunks took (``sessions.json``; empty if none)."""
+    path = Path(run_dir) / "sessions.json"
+    try:
+        return json.loads(path.read_text()) if path.exists() else []
+    except (OSError, ValueError) as e:
+        _unreadable(path, e)
+        return []
+
+
+def machine() -> dict:
+    """The CPU model and the number of cores, as timings are recorded with."""
+    model = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": model, "cores": os.cpu_count()}
+
+
+class _Session:
+    """One call's entry in ``sessions.json``, rewritten as each chunk is saved, so a killed call keeps its time."""
+
+    def __init__(self, run_dir: Path, where: str, threads: int):
+        self.path, self.start = run_dir / "sessions.json", time.perf_counter()
+        self.entry = {"started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "scheduler": where, "workers": threads,
+                      **machine(), "load_average_start": list(os.getloadavg())}
+        self.earlier = sessions(run_dir)
+
+    def record(self, computed: int) -> None:
+        self.entry.update(computed=computed, wall_seconds=round(time.perf_counter() - self.start, 2),
+                          load_average_end=list(os.getloadavg()))
+        paths.write_atomic(self.path, json.dumps(self.earlier + [self.entry], indent=1))
+
+
+def _execute(client, task, todo: dict, shared: tuple, save, advance) -> None:
+    """Run ``task(*shared, *args)`` for every chunk of ``todo``, calling ``save(i, result)`` as each finishes."""
     if client is None:
-        for i, worlds in tasks.items():
-            save(i, *evaluate_chunk(rows, ids, worlds, options, reward, gamma))
+        for i, args in todo.items():
+            save(i, task(*shared, *args))
             advance()
         return
     from dask.distributed import as_completed
     threads = sum(client.nthreads().values())
-    rows_f, ids_f = client.scatter([rows, ids], broadcast=True)
-    queue = iter(tasks.items())
+    common = client.scatter(list(shared), broadcast=True) if shared else []
+    queue = iter(todo.items())
     index = {}
 
     def submit(item):
-        i, worlds = item
-        f = client.submit(evaluate_chunk, rows_f, ids_f, worlds, options, reward, gamma, pure=False)
+        i, args = item
+        f = client.submit(task, *common, *args, pure=False)
         index[f] = i
         return f
 
     try:  # a few tasks per thread in flight, so that memory stays bounded whatever the number of chunks
         running = as_completed([submit(item) for item in islice(queue, 2 * threads)])
         for future in running:
-            save(index.pop(future), *future.result())
+            save(index.pop(future), future.result())
             future.release()
             advance()
             nxt = next(queue, None)
