@@ -11,10 +11,16 @@ execute:
 parse:
   myst_enable_extensions: [dollarmath, amsmath, colon_fence, deflist]
 
+# The repository's public address, written here once (&repository): the book's repository and issue buttons link
+# to it, and CITATION.cff and the README name it (a test checks that they agree).
+repository:
+  url: &repository https://github.com/robo-companion/robo
+  branch: main
+
 html:
   favicon: book/favicon.svg
-  use_repository_button: false
-  use_issues_button: false
+  use_repository_button: true
+  use_issues_button: true
   use_edit_page_button: false
   use_download_button: false
   use_multitoc_numbering: false
@@ -44,10 +50,18 @@ sphinx:
     html_context:
       default_mode: light
     html_extra_path: [book/favicon.ico]  # the root page only redirects; browsers ask it for /favicon.ico
+    # The book's CSS (tables, badges, the explorer) and the explorer's script and data (explore.json, which the
+    # explore chapter writes there); the script is loaded by that page alone.
+    html_static_path: [book/_static]
+    html_css_files: [robo.css]
     html_show_sourcelink: false
     html_show_copyright: false
     html_last_updated_fmt: ""
-    html_theme_options:
+    html_theme_options:  # these replace the options Jupyter Book derives from html: above, so they name the repository
+      repository_url: *repository
+      repository_branch: main
+      use_repository_button: true
+      use_issues_button: true
       use_download_button: false
       use_fullscreen_button: false
       launch_buttons: {}

@@ -7,11 +7,13 @@ from pathlib import Path
 import hypothesis.strategies as st
 import pytest
 from hypothesis import settings
+from threadpoolctl import threadpool_limits
 
 from robo.blockworld.simulator import SIZE, World
 
 settings.register_profile("robo", max_examples=40, deadline=None)
 settings.load_profile("robo")
+threadpool_limits(1)  # the tests solve many small systems, a worker per core (pytest-xdist): one BLAS thread each
 
 cells = st.tuples(st.integers(0, SIZE - 1), st.integers(0, SIZE - 1))
 worlds = st.sets(cells, max_size=12).map(lambda s: World(tuple(s)))
@@ -39,7 +41,32 @@ def book_sources(root: Path) -> Path:
     for page in (REPO / "book").iterdir():  # the book's own sources, not what a build wrote there
         if page.is_file() and page.suffix not in (".ipynb", ".csv"):
             shutil.copy(page, root / "book" / page.name)
+    (root / "book" / "_static").mkdir()
+    for asset in (REPO / "book" / "_static").glob("*"):  # its CSS and scripts, not the data a chapter writes there
+        if asset.suffix in (".css", ".js"):
+            shutil.copy(asset, root / "book" / "_static" / asset.name)
     return root
+
+
+# Session fixtures too costly to build twice, and the group of the tests that use them: each group runs on one
+# worker (`make test`: pytest-xdist, ``--dist loadgroup``), so each fixture is built once.
+GROUPS = {"small_book": "small_book", "two_block_ranking": "two-block"}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items):
+    for item in items:
+        for fixture, group in GROUPS.items():
+            if fixture in getattr(item, "fixturenames", ()):
+                item.add_marker(pytest.mark.xdist_group(group))
+
+
+@pytest.fixture(scope="session")
+def two_block_ranking():
+    """Sect. 9.3's ranking under the default readings."""
+    from robo.blockworld.families import parse_family
+    from robo.paper.experiments import rank
+    return rank(parse_family("two-block"))
 
 
 @pytest.fixture(scope="session")

@@ -2,6 +2,7 @@
 import ast
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -35,6 +36,28 @@ def test_each_notebook_has_one_parameters_cell_with_the_declared_defaults(spec):
     assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "notebooks are stored without outputs"
 
 
+@pytest.mark.parametrize("spec", CHAPTERS, ids=lambda c: c.stem)
+def test_every_code_cell_is_folded_and_a_chapter_with_parameters_says_them(spec):
+    nb, tagged = parameters_cell(spec.stem)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all("hide-input" in c.metadata.get("tags", []) for c in code), "every code cell is tagged hide-input"
+    opening = [c for c in code if "robo.book.chapter.open(" in c.source]
+    assert len(opening) == 1 and code.index(opening[0]) == code.index(tagged[0]) + 1, "the first code cell opens"
+    assert ("ch.show_parameters()" in opening[0].source) == bool(spec.parameters)
+
+
+def test_the_parameters_sentence_lists_the_values_and_marks_those_set():
+    from robo.book.chapter import Chapter
+    from robo.book.chapters import chapter
+    defaults = {p.name: p.check(p.default) for p in chapter("one-block").parameters}
+    plain = Chapter("one-block", defaults).parameters_sentence()
+    assert plain.startswith("This page ran with its default parameters: `gamma` = 0.95, `sensor_range` = 5,")
+    assert "`lateral` = turn" in plain and "**" not in plain
+    changed = Chapter("one-block", {**defaults, "gamma": 0.9}).parameters_sentence()
+    assert "**`gamma` = 0.9** (default 0.95)" in changed and "the one in bold was set" in changed
+    assert Chapter("rerun", {}).parameters_sentence() == "This page has no parameters."
+
+
 def test_every_chapter_executed_and_wrote_its_results(small_book):
     for spec in CHAPTERS:
         assert (small_book / "book" / f"{spec.stem}.ipynb").exists()
@@ -54,11 +77,61 @@ def test_figures_and_tables_are_written_for_download(small_book):
     assert "utility.png" in html and "ranking.csv" in html
 
 
+def test_every_table_of_every_page_is_captioned_whole_and_shows_no_nan(small_book):
+    for page in sorted((small_book / "_build" / "html" / "book").glob("*.html")):
+        html = page.read_text()
+        frames = re.findall(r'<table[^>]*class="dataframe[^"]*"', html)
+        assert all("robo-table" in t for t in frames), f"{page.name}: a table not shown by Chapter.table"
+        figures = re.findall(r'<figure class="robo-table"[^>]*><figcaption>([^<]+)</figcaption>', html)
+        assert len(figures) == len(frames), f"{page.name}: a table without a caption"
+        shown = [re.sub(r"<[^>]+>", "", c).strip() for c in re.findall(r"<td[^>]*>(.*?)</td>", html, re.S)]
+        assert not [c for c in shown if c.lower() == "nan" or c in ("…", "...")], f"{page.name}: NaN or a cut"
+    two = (small_book / "_build" / "html" / "book" / "two-block.html").read_text()
+    assert "The ranking of every two-block world, best first, 2,016 rows" in two and "ranking.csv" in two
+
+
 def test_pages_carry_their_provenance(small_book):
     nb = nbformat.read(small_book / "book" / "how-many-blocks.ipynb", as_version=4)
+    injected = [c for c in nb.cells if "injected-parameters" in c.metadata.get("tags", [])]
+    assert len(injected) == 1 and "hide-input" in injected[0].metadata.tags, "papermill's cell is folded too"
+    said = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+            if "This page ran with" in o.get("data", {}).get("text/markdown", "")]
+    assert len(said) == 1 and "**`runs` = 2** (default 30)" in said[0]["data"]["text/markdown"]
     provenance = nb.cells[-1]
     assert "provenance" in provenance.metadata.tags
     assert "| `runs` | `2` | set |" in provenance.source and "| numpy |" in provenance.source
+
+
+def test_the_build_page_lists_every_chapter_with_its_time_cache_parameters_and_commit(small_book):
+    import pandas as pd
+    table = pd.read_csv(small_book / "book" / "tables" / "build" / "chapters.csv", keep_default_na=False)
+    assert list(table.chapter) == [c.stem for c in CHAPTERS if c.stem != "build"]
+    for _, row in table.iterrows():
+        nb = nbformat.read(small_book / "book" / f"{row.chapter}.ipynb", as_version=4)
+        assert row.seconds == round(nb.metadata.papermill.duration, 1)
+        assert row.commit == nb.metadata.robo.commit and row.commit in nb.cells[-1].source  # the provenance cell's
+        assert row["executed (UTC)"] == nb.metadata.papermill.start_time[:16].replace("T", " ")
+        cache = json.loads((small_book / "book" / "results" / f"{row.chapter}.json").read_text())["cache"]
+        assert (row["cache hits"], row["cache misses"]) == (cache["hits"], cache["misses"])
+    how_many = table.set_index("chapter").loc["how-many-blocks"]
+    assert "runs=2" in how_many["parameters not at their defaults"]
+    assert table.set_index("chapter").loc["formalism", "parameters not at their defaults"] == "none"
+    assert (table["cache misses"] > 0).any(), "the small book starts from an empty cache"
+    html = (small_book / "_build" / "html" / "book" / "build.html").read_text()
+    assert all(c.stem in html for c in CHAPTERS)
+
+
+def test_a_rerun_takes_its_expensive_results_from_the_cache_and_the_build_page_says_so(small_book, tmp_path):
+    import pandas as pd
+    root = copy_of(small_book, tmp_path)
+    done = reproduce_in(root, "--only", "one-block", "--no-build")
+    assert done.returncode == 0, done.stderr[-2000:]
+    cache = json.loads((root / "book" / "results" / "one-block.json").read_text())["cache"]
+    assert cache["misses"] == 0 and cache["hits"] >= 1
+    table = pd.read_csv(root / "book" / "tables" / "build" / "chapters.csv").set_index("chapter")
+    assert table.loc["one-block", "expensive results"] in ("from the cache", f"all {cache['hits']} from the cache")
+    built = json.loads((root / "book" / "results" / "build.json").read_text())
+    assert built["n_from_cache"] >= 1 and "from the cache" in built["cache_sentence"]
 
 
 def test_scorecard_lists_every_published_number(small_book):
@@ -151,7 +224,7 @@ def test_a_failing_chapter_leaves_its_report_and_the_others_still_run(small_book
     before = {stem: (root / "book" / f"{stem}.ipynb").stat().st_mtime_ns for stem in ("formalism", "scorecard")}
     done = reproduce_in(root, "--only", "rerun", "--only", "formalism", "--no-build")
     assert done.returncode == 1, done.stderr[-2000:]
-    assert "1 of 4 chapters failed: rerun" in done.stderr
+    assert "1 of 5 chapters failed: rerun" in done.stderr
     report = nbformat.read(root / "_build" / "reports" / "rerun.ipynb", as_version=4)
     failing = [c for c in report.cells if c.cell_type == "code" and "made to fail" in c.source]
     assert failing and failing[0].outputs[0].output_type == "error"

@@ -15,7 +15,7 @@ same, bit for bit, whatever the scheduler and the chunking, and equal those of
 
 A run lives in a directory keyed by everything that decides its numbers: the
 worlds, the simulator and reward options, gamma, the tie rule, the chunking, a
-hash of the library's code and the numpy and scipy versions. A different
+hash of the library's code and the versions of numpy, scipy, numba and llvmlite. A different
 setting never reuses another run's chunks. Layout::
 
     run.json              the settings (the key's preimage) and the chunk layout
@@ -141,20 +141,30 @@ class Result:
 
 def fingerprint() -> dict:
     """What must match between the driver and every worker for their numbers to agree."""
-    return {"code": code_hash(), "numpy": np.__version__, "scipy": scipy.__version__}
+    return {"code": code_hash(), **_versions()}
+
+
+def _versions() -> dict:
+    """The versions of the libraries that compute the numbers: numpy and scipy, and numba and llvmlite, which
+    compile the kernel (:mod:`robo.engine.kernel`); read from the installed metadata, so numba is not imported."""
+    from importlib.metadata import version
+    return {"numpy": np.__version__, "scipy": scipy.__version__, "numba": version("numba"),
+            "llvmlite": version("llvmlite")}
 
 
 def evaluate_chunk(rows: np.ndarray, ids: np.ndarray, worlds: Sequence[World], options: SimulatorOptions,
-                   reward: RewardFunction, gamma: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """One task: observe ``worlds`` and evaluate every policy in them.
+                   reward: RewardFunction, gamma: float,
+                   method: str = "low-rank") -> tuple[np.ndarray, np.ndarray, float]:
+    """One task: observe ``worlds`` and evaluate every policy in them, by ``method``.
 
     The policies are given as distinct rows ``rows`` ``(R, A)`` and the row
-    each policy holds in each state, ``ids`` ``(K, |S|)``. Returns ``U``
-    ``(K, len(worlds))``, the worlds' |S_E| and the seconds it took.
+    each policy holds in each state, ``ids`` ``(K, |S|)``; ``method`` as in
+    :func:`robo.engine.batch.cross_chunk`. Returns ``U`` ``(K, len(worlds))``,
+    the worlds' |S_E| and the seconds it took.
     """
     start = time.perf_counter()
     realizations = observe(worlds, options, reward)
-    U = batch.cross_chunk(rows, ids, realizations, np.arange(len(worlds)), gamma)
+    U = batch.cross_chunk(rows, ids, realizations, np.arange(len(worlds)), gamma, method)
     return U, realizations.n_states.copy(), time.perf_counter() - start
 
 
@@ -209,7 +219,7 @@ def _settings(settings: dict, worlds, evaluated, options, reward, gamma, engine)
     return {**settings, "worlds": len(worlds), "worlds_sha256": hashlib.sha256(cells).hexdigest(),
             "evaluated": len(evaluated), "options": dataclasses.asdict(options),
             "reward": dataclasses.asdict(reward), "gamma": gamma, "chunk_worlds": int(engine.chunk_worlds),
-            "code": code_hash(), "robo": __version__, "numpy": np.__version__, "scipy": scipy.__version__}
+            "code": code_hash(), "robo": __version__, **_versions()}
 
 
 def run_key(settings: dict) -> str:
@@ -302,7 +312,9 @@ def _unreadable(path: Path, error: Exception) -> None:
 
 def _run(settings, policies, n_policies, evaluated, weight, options, reward, gamma, engine: Engine, worlds):
     """Evaluate the policies in every evaluated world, in chunks; the weighted means ``(K,)`` and |S_E| ``(C,)``."""
-    settings = _settings(settings, worlds, evaluated, options, reward, gamma, engine)
+    # the method is the run's, chosen as the single-process path chooses it, so that both give the same bits
+    method = batch.resolve_method("auto", n_policies, len(evaluated))
+    settings = _settings({**settings, "method": method}, worlds, evaluated, options, reward, gamma, engine)
     size = engine.chunk_worlds
     bounds = [(lo, min(lo + size, len(evaluated))) for lo in range(0, len(evaluated), size)]
 
@@ -314,7 +326,7 @@ def _run(settings, policies, n_policies, evaluated, weight, options, reward, gam
     def shared(run_dir):
         return _open_policies(run_dir, n_policies, policies)
 
-    tasks = [(tuple(evaluated[lo:hi]), options, reward, gamma) for lo, hi in bounds]
+    tasks = [(tuple(evaluated[lo:hi]), options, reward, gamma, method) for lo, hi in bounds]
     cost = run_chunks(settings, tasks, _evaluate_task, engine, check=check, shared=shared,
                       manifest={"policies": n_policies})
     n_states = []
@@ -329,8 +341,8 @@ def _run(settings, policies, n_policies, evaluated, weight, options, reward, gam
     return u, np.concatenate(n_states) if n_states else np.zeros(0, np.int64), cost
 
 
-def _evaluate_task(rows, ids, worlds, options, reward, gamma) -> dict:
-    U, n_states, seconds = evaluate_chunk(rows, ids, worlds, options, reward, gamma)
+def _evaluate_task(rows, ids, worlds, options, reward, gamma, method) -> dict:
+    U, n_states, seconds = evaluate_chunk(rows, ids, worlds, options, reward, gamma, method)
     return {"U": U, "n_states": n_states, "seconds": seconds}
 
 
@@ -511,5 +523,5 @@ def _scheduler(engine: Engine | None):
 
 def _check_workers(client, where: str) -> None:
     if any(f != fingerprint() for f in client.run(fingerprint).values()):
-        raise ValueError(f"the Dask workers at {where} run other code (robo, numpy or scipy) than this "
-                         "process: install the same versions on them")
+        raise ValueError(f"the Dask workers at {where} run other code (robo, numpy, scipy, numba or llvmlite) "
+                         "than this process: install the same versions on them")
