@@ -162,6 +162,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the record there (robo/data/recovered.json is the stored one)")
     p.add_argument("--json", action="store_true", help="print the record as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    screen = p.add_argument_group(
+        "screening every world of N blocks for B1", "With --figure fig3, --exhaustive-blocks N screens every "
+        "symmetry class of N blocks on B1's own two numbers and scores the survivors on its cross numbers, in "
+        "chunks kept on disk: the same command resumes a run that was stopped. With --output, the record there "
+        "(the stored one if it does not exist yet) gets the screen's coverage.")
+    screen.add_argument("--exhaustive-blocks", type=_bounded("exhaustive blocks", 0, 63), metavar="N",
+                        help="the block count to screen, 0 to 63 (five blocks take minutes, six about 1.5 hours on "
+                             "one core)")
+    screen.add_argument("--scheduler", type=_scheduler, metavar="ADDRESS",
+                        help="local (default: a cluster of worker processes here), synchronous (this process) "
+                             "or the address tcp://HOST:PORT of a running Dask scheduler")
+    screen.add_argument("--workers", type=_positive, metavar="N", help="worker processes of the local cluster "
+                        "(default: one per core)")
+    screen.add_argument("--run-dir", metavar="PATH", help="where the run is kept (default: a directory named for "
+                        "its settings under $ROBO_CACHE or .cache/robo/runs)")
     return parser
 
 
@@ -267,6 +282,11 @@ def cmd_pdf(args) -> dict:
 
 def cmd_recover(args) -> dict:
     from robo.paper.recover import check_output, save, search
+    if args.exhaustive_blocks is not None:
+        return cmd_screen(args)
+    for flag in ("scheduler", "workers", "run_dir"):
+        if getattr(args, flag) is not None:
+            raise UsageError(f"--{flag.replace('_', '-')} applies only to --exhaustive-blocks")
     if args.max_blocks > args.anneal_blocks:
         raise UsageError(f"--max-blocks ({args.max_blocks}) must not exceed --anneal-blocks ({args.anneal_blocks})")
     if args.anneal_blocks > 63:
@@ -290,6 +310,44 @@ def cmd_recover(args) -> dict:
     if args.output is not None:
         lines.append(f"wrote {args.output}")
     return record, "\n".join(lines)
+
+
+def cmd_screen(args) -> dict:
+    """``robo recover --figure fig3 --exhaustive-blocks N``: every class of N blocks screened for B1."""
+    from robo.engine.distributed import Engine
+    from robo.paper import coverage, screen
+    from robo.paper.recover import check_output, own_targets, save
+    from robo.paper.recovered import load
+    if args.figure != "fig3":
+        raise UsageError(f"--exhaustive-blocks screens B1 of Fig. 3: use it with --figure fig3, not {args.figure}")
+    given = [f for f in ("max_blocks", "anneal_blocks", "budget_evaluations", "budget_seconds")
+             if getattr(args, f) != build_parser().parse_args(["recover"]).__dict__[f]]
+    if given:
+        raise UsageError(f"--{given[0].replace('_', '-')} does not apply to --exhaustive-blocks")
+    if args.output is not None:
+        check_output(args.output)  # before the scan, not after it
+    engine = Engine(args.scheduler or "local", workers=args.workers, run_dir=args.run_dir,
+                    progress=not args.no_progress)
+    opt, rnd = own_targets("B1")
+    result = screen.scan(args.exhaustive_blocks, opt.published, rnd.published, engine=engine)
+    base = load(args.output) if args.output is not None and os.path.exists(args.output) else load()
+    partners = {"B2": base["B2"], "B3": base["B3"]}
+    entry = coverage.from_scan(result, partners, screen.BAND,
+                               how=f"robo recover --figure fig3 --exhaustive-blocks {args.exhaustive_blocks}")
+    record = coverage.record_screens(base.record, [entry])
+    if args.output is not None:
+        save(record, args.output)
+    lines = [f"{entry['blocks']} blocks: {entry['classes']:,} classes screened on B1's own numbers "
+             f"({entry['wall_seconds']:,.0f} s in {len(result['sessions'])} session(s); run {result['cost'].run_dir})",
+             f"{entry['within_band']} within {entry['band_units']:g} printed units of both, {entry['matching_own']} "
+             f"matching them, {entry['matching_all']} matching all six numbers"]
+    for c in entry["survivors"][:5]:
+        lines.append(f"  {format_cells(c['blocks'])}: {c['n_match']} of 6 match, {c['distance']:.2f} printed units "
+                     f"at worst (tie rule {c['tie_rule']})")
+    lines.append(coverage.bound(record)["sentence"][0].upper() + coverage.bound(record)["sentence"][1:])
+    if args.output is not None:
+        lines.append(f"wrote {args.output}")
+    return entry, "\n".join(lines)
 
 
 COMMANDS = {"world": cmd_world, "generalize": cmd_generalize, "rank": cmd_rank, "reproduce": cmd_reproduce,
