@@ -51,6 +51,11 @@ def test_a_number_on_a_lost_world_not_reconstructed_is_not_reproducible_with_its
     lost = rows[rows.status == "not-reproducible"]
     assert len(lost) == len(on_b1)
     assert "15.242" in note and "needs the lost world B1" in note
+    from robo.paper.coverage import bound
+    from robo.paper.recovered import load
+    proven = bound(load().record)  # the bound the stored record proves, in every B1 row's note
+    assert proven["blocks"] >= 6 and proven["matching_all"] == 0
+    assert all(f"no world of up to {proven['blocks']} blocks matches" in n for n in lost.note)
     held = stand_ins(r)
     assert set(held) == {p.key for p in on_b1} - {"table1_B1_rand"}
     s = summary(rows, r)

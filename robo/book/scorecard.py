@@ -92,7 +92,8 @@ def scorecard(results: dict | None = None, close: float = 0.01) -> pd.DataFrame:
         if missing:
             lost = ", ".join(f"{w} ({FIGURE_OF[w]})" for w in missing)
             value = None
-            notes.insert(1, f"needs the lost world {lost}, not reconstructed")
+            notes.insert(1, f"needs the lost world {lost}, not reconstructed" + "".join(
+                f"; {bound}" for bound in map(proven_bound, missing) if bound))
         elif value is None:
             raise ValueError(f"scorecard: chapter {p.stem} recorded no result {p.key!r}; "
                              f"run `robo reproduce --only {p.stem}`")
@@ -103,6 +104,17 @@ def scorecard(results: dict | None = None, close: float = 0.01) -> pd.DataFrame:
                      "abs_diff": np.nan if value is None else abs(float(value) - p.value),
                      "status": status(p, value, close), "note": "; ".join(n for n in notes if n)})
     return pd.DataFrame(rows)
+
+
+def proven_bound(world: str) -> str:
+    """What the stored record proves of a lost world not found (for B1: no world of up to N blocks matches);
+    empty if it proves nothing."""
+    from robo.paper.coverage import bound
+    from robo.paper.recovered import load
+    record = load().record
+    if world != "B1" or "B1" not in record["worlds"] or "classes" not in record["worlds"]["B1"]["search"]["exhaustive"]:
+        return ""
+    return bound(record)["sentence"]
 
 
 def stand_ins(results: dict | None = None) -> dict:

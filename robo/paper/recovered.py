@@ -283,15 +283,28 @@ def _shortfall(name: str, record: dict) -> str:
     entry = record["worlds"][name]
     ex, an = entry["search"]["exhaustive"], entry["search"].get("anneal")
     worst = max(abs(r) for r in entry["residuals"].values())
-    spent = f"{ex['evaluations']:,} classes of {ex['blocks'][0]}-{ex['blocks'][1]} blocks searched exhaustively"
+    top = min((int(k) for k in ex.get("screen", {})), default=ex["blocks"][1] + 1) - 1  # solved, not screened
+    solved = (sum(v for k, v in ex["classes"].items() if int(k) <= top) if "classes" in ex else ex["evaluations"])
+    spent = f"{solved:,} classes of {ex['blocks'][0]}-{top} blocks searched exhaustively"
     if an:
         cap = record["settings"]
         budget = (f"{cap['budget_evaluations']:,} evaluations" if cap.get("budget_evaluations") is not None
                   else f"{cap.get('budget_seconds')} s")
         spent += (f" and {an['evaluations']:,} evaluations of annealing over {an['blocks'][0]}-{an['blocks'][1]} "
                   f"blocks, on a budget of {budget}")
-    return (f"For {label(name)}, the closest candidate found ({len(entry['blocks'])} blocks) is {worst:.1f} printed "
-            f"units from its own numbers at worst, after {spent}.")
+    later = ""
+    found = entry["search"].get("candidates", [])
+    if found:
+        screened = " and ".join(ex.get("screen", {}))
+        full = sum(c["n_match"] == len(c["values"]) for c in found)
+        n = len(found[0]["values"])
+        which = ((f"none of which matches all {n}" if full == 0 else f"{full} of which match all {n}")
+                 if len(found) > 1 else ("which does not match all " if full == 0 else "which matches all ") + str(n))
+        later = (f" The exhaustive screens of {screened} blocks then found {len(found)} world"
+                 f"{'s' if len(found) != 1 else ''} matching its own two numbers, {which}: "
+                 f"{'candidates' if len(found) > 1 else 'a candidate'}, shown below, not a reconstruction.")
+    return (f"For {label(name)}, the closest candidate found by the first search ({len(entry['blocks'])} blocks) is "
+            f"{worst:.1f} printed units from its own numbers at worst, after {spent}.{later}")
 
 
 def target_label(key: str) -> str:
