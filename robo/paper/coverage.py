@@ -343,8 +343,10 @@ def _structured(st: dict) -> str:
     prune = (f"The pruning by the states of B2 and B3 that every B1 must show found {fatal:,} such sets of up to "
              f"{size} states" + (", so it discarded no class." if pruned == 0 else
                                  f" and discarded {pruned:,} classes."))
-    return (f"Beyond six blocks, the structural search screened every layout of {blocks[0]} to {blocks[-1]} blocks "
-            f"built of walls and rows ({len(st['kinds'])} kinds: {', '.join(k['name'] for k in st['kinds'])}), "
-            f"{st['classes']:,} classes, on B1's own two numbers: {st['within_band']:,} came within the band, "
-            f"{st['matching_own']:,} matched both and {st['matching_all']:,} matched all six. {prune} It took "
-            f"{st['wall_seconds']:,.0f} s.")
+    return (f"Beyond the exhaustive bound, the structural search screened every layout of at least "
+            f"{st['min_blocks']} blocks made of walls and rows of blocks ({len(st['kinds'])} kinds: "
+            f"{', '.join(k['name'] for k in st['kinds'])}; {blocks[0]} to {blocks[-1]} blocks), "
+            f"{st['classes']:,} classes, on B1's own two numbers: {_count_words(st['within_band'], 'class')} came "
+            f"within the band of both, {st['matching_own']:,} matched both and {st['matching_all']:,} matched all "
+            f"six. {prune} It took {st['wall_seconds']:,.0f} s of wall time in "
+            f"{_count_words(st.get('workers', 1), 'process')}.")
