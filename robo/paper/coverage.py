@@ -6,8 +6,9 @@ four scores in B2 and B3 (Tables (1), (2)). A screen (:func:`robo.paper.screen.s
 ``k`` blocks within a band of both own numbers; only those can match them, so the survivors' cross numbers
 decide the rest (:func:`candidates`: under every tie rule, with the stored B2 and B3 in both chiralities).
 :func:`record_screens` writes a screen into B1's ``exhaustive`` entry: ``blocks`` grows to the largest count
-covered without a gap, ``classes`` counts the classes per block count, ``matching_classes`` those matching its
-own two numbers, ``matching_all`` those matching all six; ``screen`` keeps each block count's run (band,
+covered without a gap, ``classes`` counts the classes per block count, ``matching_own`` those matching its
+own two numbers, ``matching_all`` (and ``matching_classes``, as the record counts matches) those matching all
+six; ``screen`` keeps each block count's run (band,
 survivors, wall time, cores, CPU, load, the code it was computed with). A world that matches its own numbers
 but not the cross numbers is kept under ``candidates``, marked ``"candidate": true``: it never replaces the
 stored B1 and never fills a scorecard row.
@@ -137,13 +138,16 @@ def record_screens(record: dict, entries: list[dict], structured: dict | None = 
     top = ex["blocks"][0]
     while top + 1 in covered:
         top += 1
-    matching = {**ex["matching_classes"], **{k: e["matching_own"] for k, e in screens.items()}}
-    ex["matching_classes"] = {str(k): matching[str(k)] for k in range(ex["blocks"][0], top + 1)}
-    ex["matching_all"] = {str(k): screens[str(k)]["matching_all"] if str(k) in screens else matching[str(k)]
+    # a screened count matches only with all six numbers, as B1's matches are counted; the own two, apart
+    own = {**ex.get("matching_own", ex["matching_classes"]), **{k: e["matching_own"] for k, e in screens.items()}}
+    ex["matching_own"] = {str(k): own[str(k)] for k in range(ex["blocks"][0], top + 1)}
+    ex["matching_all"] = {str(k): screens[str(k)]["matching_all"] if str(k) in screens else own[str(k)]
                           for k in range(ex["blocks"][0], top + 1)}
+    ex["matching_classes"] = dict(ex["matching_all"])
     ex["classes"] = {str(k): n_classes(k) for k in range(ex["blocks"][0], top + 1)}
     ex["blocks"] = [ex["blocks"][0], top]
     ex["evaluations"] = sum(ex["classes"].values())
+    structured = search.get("structured") if structured is None else structured
     found = [s for e in [*screens.values(), *([structured] if structured else [])] for s in e["survivors"]
              if all(s["matches"][k] for k in OWN)]
     search["candidates"] = sorted(found, key=lambda c: (c["distance"], len(c["blocks"])))
@@ -255,7 +259,8 @@ def coverage_table(record: dict):
         s = screens.get(k)
         rows.append({"blocks": int(k), "classes": count,
                      "method": "screen on the own numbers, then the cross numbers" if s else "solve of every class",
-                     "within_band": s["within_band"] if s else np.nan, "matching_own": ex["matching_classes"][k],
+                     "within_band": s["within_band"] if s else np.nan,
+                     "matching_own": ex.get("matching_own", ex["matching_classes"])[k],
                      "matching_all": ex.get("matching_all", ex["matching_classes"])[k],
                      "wall_seconds": s["wall_seconds"] if s else np.nan, "cores": s["cores"] if s else np.nan,
                      "computed_at": (s["computed_at"].get("commit", "")[:10] if s else "")})
