@@ -213,9 +213,6 @@ def main(argv=None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
-
 
 # --- What the book states of it -------------------------------------------------------------------------
 
@@ -355,3 +352,7 @@ def _structured(st: dict) -> str:
             f"within the band of both, {st['matching_own']:,} matched both and {st['matching_all']:,} matched all "
             f"six. {prune} It took {st['wall_seconds']:,.0f} s of wall time in "
             f"{_count_words(st.get('workers', 1), 'process')}.")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
