@@ -9,9 +9,40 @@ import pandas as pd
 from robo import paths
 from robo.blockworld.families import parse_family
 from robo.blockworld.rewards import RewardFunction
-from robo.blockworld.simulator import SimulatorOptions, World
+from robo.blockworld.simulator import SimulatorOptions, World, format_cells
 from robo.formalism.mdp import GAMMA
 from robo.paper.experiments import DEFAULT_OPTIONS, DEFAULT_REWARD, best_over, by_blocks
+
+COMMAND = "robo rank --family three-block --json"
+ABOUT = ("The full three-block experiment, `robo rank --family three-block --json` (all 41,664 worlds, with the "
+         "symmetry), run once on this project's machine while other jobs shared it (see `load_average_start` and "
+         "`load_average_end`, the 1, 5 and 15 minute load averages); summarized from its output by "
+         "`python -m benchmarks.three_block_run`; `settings` are the chapter parameters it ran with (the CLI's "
+         "defaults), `cpus` the machine's cores, `cpu` their model, the peaks sampled every half second.")
+
+
+def settings(options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
+             ties: str = "exact", gamma: float = GAMMA) -> dict:
+    """The chapter parameters of a run with these settings (the CLI's defaults unless given)."""
+    return {"gamma": gamma, "sensor_range": options.sensor_range, "far": reward.far, "lateral": options.lateral,
+            "bump": options.bump, "states": options.states, "estimate": options.estimate,
+            "inequalities": reward.inequalities, "precedence": reward.precedence, "ties": ties}
+
+
+def summarize_run(output: dict, best: int = 5, worst: int = 4, **measured) -> dict:
+    """The record of a full run from ``robo rank --json``'s ``output`` (worlds best first) and what was
+    ``measured`` around it (wall time, peaks, cores, CPU, load averages, code, date): the keys of
+    ``robo/data/three_block_full_run.json``."""
+    worlds = output["worlds"]
+    table = pd.DataFrame({"n_states": [w["n_states"] for w in worlds], "utility": [w["utility"] for w in worlds]})
+    row = lambda i: {"rank": i + 1, "blocks": format_cells(worlds[i]["blocks"]),  # noqa: E731
+                     "n_states": int(worlds[i]["n_states"]), "utility": float(worlds[i]["utility"])}
+    return {"about": ABOUT, "command": COMMAND, "family": output["family"], "settings": settings(), **measured,
+            "n_worlds": len(worlds), "states_min": int(table.n_states.min()),
+            "states_max": int(table.n_states.max()), "utility_mean": float(table.utility.mean()),
+            "utility_median": float(table.utility.median()),
+            "spearman_states_utility": float(table.n_states.corr(table.utility, method="spearman")),
+            "best": [row(i) for i in range(best)], "worst": [row(i) for i in range(len(worlds) - worst, len(worlds))]}
 
 
 def three_block_record() -> dict:
