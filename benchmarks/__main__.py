@@ -1,7 +1,8 @@
 """``python -m benchmarks [--quick] [--only NAME,...]``: run the benchmarks, print and save their tables.
 
-Names: two-block, two-block-symmetry, value-iteration, evaluation, scaling, memory (default: all, in
-that order). Tables go to ``benchmarks/results/<name>.csv`` with ``machine.json`` beside them, and
+Names: two-block, two-block-symmetry, value-iteration, evaluation, scaling, roofline, kernel-scaling, memory
+(default: all, in that order); ``--only roofline,kernel-scaling`` runs the kernels' part alone.
+Tables go to ``benchmarks/results/<name>.csv`` with ``machine.json`` beside them, and
 the scaling plot to ``scaling.png`` and ``scaling.svg``.
 """
 from __future__ import annotations
@@ -26,6 +27,10 @@ BENCHMARKS = {
     "evaluation": ("evaluation", "4. exact evaluation: robo's batched methods against a per-pair loop",
                    suite.evaluation_table),
     "scaling": ("scaling", "5. how the cost grows with the family", suite.scaling_table),
+    "roofline": ("roofline", "6. the exact kernels against the machine's limit: GFLOP/s, pairs/s, side by side",
+                 suite.roofline_table),
+    "kernel-scaling": ("kernel_scaling", "7. the compiled kernel's cost with the pairs and with the states",
+                       suite.kernel_scaling_table),
     "memory": ("memory", "peak memory (RSS) of the two-block CLI and of the three-block building blocks",
                suite.memory_table),
 }

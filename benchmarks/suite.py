@@ -20,7 +20,7 @@ from robo.blockworld.realization import observe
 from robo.engine import batch
 from robo.formalism.mdp import ACCURACY, GAMMA, value_iteration
 
-from . import baseline
+from . import baseline, roofline
 from .harness import measure, robo_command, run_process, run_python
 
 
@@ -80,8 +80,9 @@ def _rotation_classes(worlds, use_symmetry: bool):
     return rep, weight
 
 
-def robo_stages(family: str, use_symmetry: bool, repeats: int) -> dict:
-    """robo's experiment stage by stage: build (observe), solve (pi^rand*, extended), cross-evaluation."""
+def robo_stages(family: str, use_symmetry: bool, repeats: int, cross: bool = True) -> dict:
+    """robo's experiment stage by stage: build (observe), solve (pi^rand*, extended), cross-evaluation
+    (``cross=False``: the first two only)."""
     fam = parse_family(family)
     worlds = list(fam.worlds)
 
@@ -102,6 +103,8 @@ def robo_stages(family: str, use_symmetry: bool, repeats: int) -> dict:
 
     s = measure(solve, repeats)
     trained, policies = s.result
+    if not cross:
+        return {"build": b, "solve": s, "policies": policies, "realizations": R, "trained": trained}
     c = measure(lambda: batch.cross_utilities(policies, R), repeats)
     return {"build": b, "solve": s, "cross-evaluation": c, "policies": policies, "realizations": R,
             "U": c.result, "pairs": policies.shape[0] * len(R), "trained": trained}
@@ -305,7 +308,7 @@ def evaluation_table(cfg: Config, shared: dict) -> pd.DataFrame:
         rows.append({"pairs_set": name, "method": "plain loop of numpy.linalg.solve, one pair at a time",
                      "pairs": K * W, "seconds": loop.median * K * W / len(pairs), "repeats": loop.repeats,
                      "note": "" if len(pairs) == K * W else f"extrapolated from {len(pairs)} random pairs"})
-        for method in batch.METHODS if label == "sample" else ("low-rank",):
+        for method in batch.METHODS if label == "sample" else ("auto",):
             if stages is not None:
                 t, note = stages["cross-evaluation"], f"same measurement as benchmark {bench}"
             else:
@@ -320,6 +323,33 @@ def evaluation_table(cfg: Config, shared: dict) -> pd.DataFrame:
     table["pairs_per_s"] = table["pairs"] / table["seconds"]
     table["speedup_vs_loop"] = table.groupby("pairs_set", sort=False)["seconds"].transform("first") / table["seconds"]
     return table
+
+
+def _kernel_sets(cfg: Config, shared: dict) -> list:
+    """The pair sets of benchmark 4 (sample, symmetry, no symmetry), from the run's shared stages or built."""
+    stages = {label: shared.get(label) or robo_stages(cfg.family, label == "symmetry", 1, cross=False)
+              for label in ("symmetry", "no-symmetry")}
+    sym, nosym = stages["symmetry"], stages["no-symmetry"]
+    sample = np.sort(np.random.default_rng(5).choice(len(sym["realizations"]), cfg.pick(64, 8), replace=False))
+    named = lambda p, R, what: (f"{p.shape[0]} policies x {len(R)} {what}", p, R)  # noqa: E731
+    return [named(sym["policies"], sym["realizations"].subset(sample), "sampled rotation classes"),
+            named(sym["policies"], sym["realizations"], "rotation classes"),
+            named(nosym["policies"], nosym["realizations"], "worlds")]
+
+
+def roofline_table(cfg: Config, shared: dict) -> pd.DataFrame:
+    """The kernels side by side against a large GEMM and solve measured in the same run (:mod:`.roofline`)."""
+    sets = _kernel_sets(cfg, shared)
+    shared["kernel-sets"] = sets
+    repeats = {sets[0][0]: cfg.pick(3, 1), sets[1][0]: cfg.pick(3, 1), sets[2][0]: 1}
+    return roofline.roofline_table(sets, repeats, cfg.pick(2000, 500))
+
+
+def kernel_scaling_table(cfg: Config, shared: dict) -> pd.DataFrame:
+    """The compiled kernel's cost with the pairs and with the states (:mod:`.roofline`)."""
+    sets = shared.get("kernel-sets") or _kernel_sets(cfg, shared)
+    _, policies, R = sets[1]
+    return roofline.scaling_table(policies, R, cfg.pick(3, 1))
 
 
 def scaling_table(cfg: Config, shared: dict) -> pd.DataFrame:
