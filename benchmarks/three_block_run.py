@@ -1,4 +1,5 @@
-"""``python -m benchmarks.three_block_run [--out PATH] [--run-dir PATH]``: the full three-block run, recorded.
+"""``python -m benchmarks.three_block_run [--out PATH] [--run-dir PATH] [--stop-after SECONDS]``: the full
+three-block run, recorded.
 
 Runs ``robo rank --family three-block --json`` (all 41,664 worlds, with the symmetry) in a fresh run
 directory, samples the resident memory of its process tree every half second, and writes the record
@@ -10,12 +11,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
+
+import numpy as np
 
 from robo import paths
 from robo.paper.three_block import COMMAND, summarize_run
@@ -44,14 +48,40 @@ def _tree_rss_mb(pid: int) -> tuple[float, float]:
     return rss.get(pid, 0.0), total
 
 
-def run(out: Path, run_dir: Path | None = None) -> dict:
+PARTIAL = "three_block_partial_run.json"
+
+
+def partial_record(run_dir: Path, wall_seconds: float, info: dict) -> dict:
+    """What a run stopped after ``wall_seconds`` had done: its chunks on disk out of all, the time they took
+    (each chunk's own seconds, added up), and the wall time projected for the whole run at the same pace."""
+    total = json.loads((run_dir / "run.json").read_text())["chunks"]
+    done = sorted((run_dir / "chunks").glob("*.npz"))
+    task_seconds = 0.0
+    for path in done:
+        with np.load(path) as chunk:
+            task_seconds += float(chunk["seconds"])
+    first = min((p.stat().st_mtime for p in done), default=None)
+    return {"about": "A full three-block run (`" + COMMAND + "`) stopped before it finished, by "
+            "`python -m benchmarks.three_block_run --stop-after`: how far it got and the wall time projected "
+            "from its pace (chunks done so far over wall time so far).", "command": COMMAND,
+            "date": info["date"][:10], "code": (info["commit"] or "")[:7], "cpus": info["cpu_count"],
+            "cpu": info["cpu"], "load_average_start": info["load_average_start"],
+            "load_average_end": list(os.getloadavg()), "wall_seconds": wall_seconds, "chunks_done": len(done),
+            "chunks": total, "task_seconds": task_seconds,
+            "first_chunk_after_seconds": None if first is None else first - info["started"],
+            "projected_wall_seconds": wall_seconds * total / len(done) if done else None}
+
+
+def run(out: Path, run_dir: Path | None = None, stop_after: float | None = None) -> dict:
     info = machine_info()
+    info["started"] = time.time()
     with tempfile.TemporaryDirectory() as tmp:
-        args = robo_command() + COMMAND.split()[1:] + ["--run-dir", str(run_dir or Path(tmp) / "run"), "--no-progress"]
+        run_dir = run_dir or Path(tmp) / "run"
+        args = robo_command() + COMMAND.split()[1:] + ["--run-dir", str(run_dir), "--no-progress"]
         peak = {"process": 0.0, "tree": 0.0}
         start = time.perf_counter()
         with open(Path(tmp) / "out.json", "w") as stdout:
-            child = subprocess.Popen(args, stdout=stdout, cwd=ROOT)
+            child = subprocess.Popen(args, stdout=stdout, cwd=ROOT, start_new_session=True)
 
             def sample():
                 while child.poll() is None:
@@ -61,7 +91,16 @@ def run(out: Path, run_dir: Path | None = None) -> dict:
 
             sampler = threading.Thread(target=sample, daemon=True)
             sampler.start()
-            code = child.wait()
+            try:
+                code = child.wait(stop_after)
+            except subprocess.TimeoutExpired:
+                os.killpg(child.pid, signal.SIGTERM)  # the run's own process group: the CLI and its workers
+                child.wait()
+                wall = time.perf_counter() - start
+                sampler.join()
+                record = partial_record(run_dir, wall, info)
+                paths.write_atomic(out.with_name(PARTIAL), json.dumps(record, indent=1) + "\n")
+                return record
             wall = time.perf_counter() - start
             sampler.join()
         if code != 0:
@@ -80,8 +119,14 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=paths.data("three_block_full_run.json"))
     parser.add_argument("--run-dir", type=Path, default=None, help="where the run keeps its chunks (default: a "
                         "temporary directory, so that nothing is reused)")
+    parser.add_argument("--stop-after", type=float, default=None, metavar="SECONDS",
+                        help=f"stop the run after this long and record how far it got in {PARTIAL} beside --out")
     args = parser.parse_args(argv)
-    record = run(args.out, args.run_dir)
+    record = run(args.out, args.run_dir, args.stop_after)
+    if "chunks_done" in record:
+        print(f"stopped after {record['wall_seconds']:.0f} s: {record['chunks_done']} of {record['chunks']} chunks; "
+              f"projected {record['projected_wall_seconds']:.0f} s in all")
+        return 1
     print(f"{record['n_worlds']} worlds in {record['wall_seconds']:.0f} s on {record['cpus']} cores "
           f"({record['cpu']}), load average {record['load_average_start']} -> {record['load_average_end']}")
     return 0

@@ -192,3 +192,28 @@ def test_the_fingerprint_names_the_compiler():
     from importlib.metadata import version
     f = distributed.fingerprint()
     assert f["numba"] == version("numba") and f["llvmlite"] == version("llvmlite")
+
+
+@pytest.mark.parametrize("K", range(1, kernel.DIRECT + 2))
+def test_few_policies_solve_directly_with_the_same_numbers(three_block, K):
+    # up to kernel.DIRECT distinct policies each pair is one LU solve, beyond it the updates: both agree
+    policies, R = three_block
+    fast = agree(policies[:K], R)
+    stats = np.zeros(len(kernel.STATS))
+    rows, ids = batch.distinct_rows(policies[:K])
+    kernel.cross_chunk(kernel.Prepared(rows, ids), R, np.arange(len(R)), batch.GAMMA, stats=stats)
+    assert stats[1] == K * len(R)
+    assert (stats[4] == 0) == (K <= kernel.DIRECT)  # no deviations: nothing was updated
+    # the same policy twice is one distinct policy: solved directly, each copy the same number
+    twice = batch.cross_utilities(np.concatenate([policies[:1], policies[:1]]), R, method="compiled")
+    assert np.array_equal(twice[0], twice[1]) and np.abs(twice[0] - fast[0]).max() < EXACT
+
+
+def test_a_run_shares_one_preparation_with_every_chunk(three_block):
+    policies, R = three_block
+    rows, ids = batch.distinct_rows(policies)
+    prepared = batch.prepare(rows, ids, "compiled")
+    assert batch.prepare(rows, ids, "low-rank") is None
+    chunk = np.arange(5)
+    assert np.array_equal(batch.cross_chunk(rows, ids, R, chunk, batch.GAMMA, "compiled", prepared),
+                          batch.cross_chunk(rows, ids, R, chunk, batch.GAMMA, "compiled"))

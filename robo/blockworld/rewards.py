@@ -18,6 +18,7 @@ action space alone, as the paper's separation requires.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -59,23 +60,33 @@ class RewardFunction:
 
     def __call__(self, s, a, s_next, sensor_range: int = 5) -> np.ndarray:
         """R(s', a, s) for arrays of state numbers ``s``, actions ``a`` and ``s_next`` (broadcast)."""
-        before, after = decode(s, sensor_range), decode(s_next, sensor_range)
-        a = np.asarray(a)
-        d = after.sum(-1) - before.sum(-1)
-        facing = np.choose(a, [before[..., k] for k in MOVE_SENSOR])
-        bumped = facing == sensor_range
+        total, near, facing = _features(sensor_range, self.far)
+        s, s_next, a = np.asarray(s, np.int64), np.asarray(s_next, np.int64), np.asarray(a, np.int64)
+        d = total[s_next] - total[s]
+        bumped = facing[s, a]
         if self.inequalities == "strict":
             plus, minus = d < -1, d > 0
         else:
             plus, minus = d <= -1, d >= 0
-        plus = plus | np.all(after <= self.far, axis=-1)
+        plus = plus | near[s_next]
         minus = minus | bumped
         first, second = (plus, minus) if self.precedence == "reward" else (minus, plus)
-        value_first, value_second = (1, -1) if self.precedence == "reward" else (-1, 1)
-        return np.where(first, value_first, np.where(second, value_second, 0)).astype(float)
+        value_first, value_second = (1.0, -1.0) if self.precedence == "reward" else (-1.0, 1.0)
+        return np.where(first, value_first, np.where(second, value_second, 0.0))
 
     def table(self, states: np.ndarray, n_actions: int = 3, sensor_range: int = 5) -> np.ndarray:
         """``R[a, i, j] = R(states[j], a, states[i])``, shape ``(A, n, n)``."""
         states = np.asarray(states, np.int64)
         a = np.arange(n_actions)[:, None, None]
         return self(states[None, :, None], a, states[None, None, :], sensor_range)
+
+
+@cache
+def _features(sensor_range: int, far: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per state number: the sum of its sensors, whether every sensor reads at most ``far``, and for each
+    action whether the sensor facing its move reads ``sensor_range`` (an adjacent obstacle): R reads these."""
+    readings = decode(np.arange((sensor_range + 1) ** 4), sensor_range)
+    for table in (total := readings.sum(-1).astype(np.int16), near := np.all(readings <= far, axis=-1),
+                  facing := readings[:, list(MOVE_SENSOR)] == sensor_range):
+        table.flags.writeable = False
+    return total, near, facing

@@ -18,7 +18,8 @@ import pandas as pd
 from robo import paths
 from robo.book.scorecard import join_and
 
-TABLES = ("two_block", "two_block_symmetry", "value_iteration", "evaluation", "scaling", "memory")
+TABLES = ("two_block", "two_block_symmetry", "value_iteration", "evaluation", "scaling", "roofline", "kernel_scaling",
+          "memory")
 STAGES = ("build", "solve", "cross-evaluation")
 
 
@@ -123,6 +124,56 @@ def method_verdict(tables: dict) -> str:
     return text
 
 
+def roofline_numbers(tables: dict) -> dict:
+    """The roofline benchmark: the machine's limits (a large GEMM and solve on one core, same run) and each
+    exact kernel's rate, flops per pair and ratio on the largest pair set (``big``) and the smallest (``small``).
+
+    Rates are per CPU-second (``gflops_cpu``), comparable with the one-core limits on a shared machine."""
+    t = tables["roofline"]
+    machine = t[t.kind == "machine"]
+    kernels = t[t.kind == "kernel"]
+    sizes = np.sort(kernels.pairs.unique())
+
+    def at(method, pairs):
+        return kernels[(kernels.method == method) & (kernels.pairs == pairs)].iloc[0]
+
+    big, small = sizes[-1], sizes[0]
+    comp, low, dense = at("compiled", big), at("low-rank", big), at("dense", small)
+    gemm = float(_row(machine, "method", "numpy GEMM").gflops_cpu)
+    solve = float(_row(machine, "method", "numpy.linalg.solve").gflops_cpu)
+    return {"gemm_gflops": gemm, "big_solve_gflops": solve, "roof_big_pairs": int(big), "roof_small_pairs": int(small),
+            "compiled_gflops": float(comp.gflops_cpu), "lowrank_gflops": float(low.gflops_cpu),
+            "dense_gflops": float(dense.gflops_cpu), "compiled_flops_per_pair": float(comp.flops_per_pair),
+            "dense_flops_per_pair": float(dense.flops_per_pair),
+            "compiled_pairs_per_s": float(comp.pairs_per_s), "lowrank_pairs_per_s": float(low.pairs_per_s),
+            "compiled_vs_lowrank_big": float(comp.speedup_vs_low_rank),
+            "compiled_vs_lowrank_big_cpu": float(comp.cpu_speedup_vs_low_rank),
+            "compiled_vs_lowrank_small": float(at("compiled", small).speedup_vs_low_rank),
+            "compiled_fraction_of_gemm": float(comp.gflops_cpu) / gemm,
+            "compiled_max_difference": float(kernels[kernels.method.str.startswith("compiled")]
+                                             .max_difference_vs_low_rank.max())}
+
+
+def cost_exponent(table: pd.DataFrame, kind: str, x: str, y: str) -> float:
+    """The slope of ``log y`` against ``log x`` over the rows of ``kind`` in the kernel-scaling table, with the
+    most policies: how the compiled kernel's cost grows (``x="n_states_mean"``, ``y="ms_per_world_cpu"``: with
+    the states; ``x="pairs"``, ``y="cpu_s"``: with the pairs)."""
+    rows = table[table.kind == kind]
+    if kind == "states":
+        rows = rows[rows.policies == rows.policies.max()]
+    return float(np.polyfit(np.log(rows[x].astype(float)), np.log(rows[y].astype(float)), 1)[0])
+
+
+def roofline_verdict(numbers: dict) -> str:
+    """Where the compiled kernel sits against the machine's limits, in words, from :func:`roofline_numbers`."""
+    gflops, gemm, solve = numbers["compiled_gflops"], numbers["gemm_gflops"], numbers["big_solve_gflops"]
+    return (f"On the {numbers['roof_big_pairs']:,} pairs the compiled kernel does about "
+            f"{numbers['compiled_flops_per_pair']:,.0f} flops a pair at {gflops:.2f} GFLOP per CPU-second: "
+            f"{gflops / gemm:.0%} of the large GEMM's rate and {gflops / solve:.0%} of the large solve's, "
+            + ("above" if gflops > solve else "below") + " the solve's line and "
+            + ("above" if gflops > gemm else "below") + " the GEMM's.")
+
+
 # --- The goals the fast path was built to meet ---------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -149,6 +200,8 @@ GOALS = (
     Goal("batched evaluation against the per-pair loop, on {small_pairs:,} pairs", "lowrank_small", 20.0, False, "×"),
     Goal("the same on {mid_pairs:,} pairs (the experiment with symmetry)", "lowrank_mid", 20.0, False, "×"),
     Goal("the same on {big_pairs:,} pairs (the experiment without symmetry)", "lowrank_big", 20.0, False, "×"),
+    Goal("the compiled kernel against the low-rank kernel on {roof_big_pairs:,} pairs, in the same run",
+         "compiled_vs_lowrank_big", 5.0, False, "×"),
     Goal("solving every two-block realization against pymdptoolbox, its own stopping rule", "pmdp_speedup", 5.0,
            False, "×"),
     Goal("the same, pymdptoolbox run for robo's sweeps (same values)", "pmdp_same_speedup", 5.0, False, "×"),

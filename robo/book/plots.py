@@ -345,6 +345,51 @@ def scaling(table: pd.DataFrame, ax=None):
     return ax
 
 
+def roofline(table: pd.DataFrame, ax=None):
+    """Each exact kernel's achieved GFLOP per CPU-second against its flops per pair, log-log, under the machine's
+    limits (a large GEMM and a large solve on one core, measured in the same run), with lines of equal pairs per
+    CPU-second; returns the Axes. ``table`` is the roofline benchmark (``benchmarks/roofline.py``)."""
+    missing = {"kind", "pairs_set", "method", "pairs", "flops_per_pair", "gflops_cpu"} - set(table.columns)
+    if missing:
+        raise ValueError(f"the roofline table lacks columns {sorted(missing)}")
+    ax = axes(ax, (6.5, 4.5))
+    kernels = table[(table.kind == "kernel") & (table.method != "compiled, one call")]
+    x = kernels.flops_per_pair.astype(float)
+    lo, hi = x.min() / 3, x.max() * 3
+    limits = table[table.kind == "machine"]
+    for row, style in zip(limits.itertuples(), ("-", "--")):
+        ax.axhline(row.gflops_cpu, color="0.3", ls=style, lw=1)
+        ax.annotate(f"{row.method}: {row.gflops_cpu:.1f}", (lo, row.gflops_cpu), xytext=(2, 3),
+                    textcoords="offset points", fontsize=7, color="0.3")
+    grid = np.geomspace(lo, hi, 50)
+    ymax = limits.gflops_cpu.max() * 2 if len(limits) else kernels.gflops_cpu.max() * 10
+    ymin = kernels.gflops_cpu.min() / 5
+    for rate in 10.0 ** np.arange(2, 8):
+        y = rate * grid / 1e9
+        keep = (y > ymin) & (y < ymax)
+        if keep.any():
+            ax.plot(grid[keep], y[keep], color="0.85", lw=0.8, zorder=0)
+            ax.annotate(f"{rate:,.0f} pairs/s", (grid[keep][-1], y[keep][-1]), fontsize=6, color="0.6",
+                        ha="right", va="bottom")
+    markers = dict(zip(kernels.method.unique(), "osD^v"))
+    colors = dict(zip(kernels.pairs_set.unique(), plt.rcParams["axes.prop_cycle"].by_key()["color"]))
+    for row in kernels.itertuples():
+        ax.scatter(row.flops_per_pair, row.gflops_cpu, marker=markers[row.method], color=colors[row.pairs_set],
+                   s=40, zorder=3)
+    handles = [plt.Line2D([], [], ls="", marker=m, color="0.2", label=name) for name, m in markers.items()]
+    handles += [plt.Line2D([], [], ls="", marker="o", color=c, label=f"{name} ({int(p):,} pairs)")
+                for (name, c), p in zip(colors.items(), kernels.groupby("pairs_set", sort=False).pairs.first())]
+    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1), frameon=False)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(lo, hi)
+    ax.set_ylim(ymin, ymax)
+    ax.set_xlabel("flops per (policy, world) pair")
+    ax.set_ylabel("GFLOP per CPU-second")
+    ax.grid(True, which="major", alpha=0.3)
+    return ax
+
+
 def recovered_worlds(worlds: dict | None = None, recovered=None):
     """The lost worlds side by side, each titled with what it is (:func:`robo.paper.recovered.kind`).
     Returns the Figure.

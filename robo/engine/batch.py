@@ -484,13 +484,24 @@ def _iterative_chunk(rows, ids, realizations: Realizations, chunk, gamma, tolera
 CHUNK_METHODS = ("compiled", "low-rank")
 
 
+def prepare(rows, ids, method: str):
+    """What every chunk of a call by ``method`` shares about the policies, computed once: for
+    ``"compiled"`` a :class:`robo.engine.kernel.Prepared` (distinct policies, reference rows), else None."""
+    if method != "compiled":
+        return None
+    from robo.engine import kernel
+    return kernel.Prepared(rows, ids)
+
+
 def cross_chunk(rows, ids, realizations: Realizations, chunk, gamma: float = GAMMA,
-                method: str = "low-rank") -> np.ndarray:
+                method: str = "low-rank", prepared=None) -> np.ndarray:
     """``U[:, chunk]``: the work of one chunk of :func:`cross_utilities`, shape ``(K, len(chunk))``.
 
     The policies come as :func:`distinct_rows`: ``rows`` ``(R, A)`` and
     ``ids`` ``(K, |S|)``; ``chunk`` indexes the members of ``realizations``.
-    ``method`` is ``"compiled"`` or ``"low-rank"``, as in :func:`cross_utilities`.
+    ``method`` is ``"compiled"`` or ``"low-rank"``, as in :func:`cross_utilities`;
+    ``prepared`` (compiled only) is :func:`prepare`'s of the same ``rows`` and ``ids``, made once for
+    every chunk of a run rather than per chunk.
 
     Every pair's arithmetic depends on that pair (and the whole policy set, which
     picks the reference rows) alone, never on the chunk or the thread, so any
@@ -501,7 +512,7 @@ def cross_chunk(rows, ids, realizations: Realizations, chunk, gamma: float = GAM
     chunk = np.asarray(chunk, np.int64)
     if method == "compiled":
         from robo.engine import kernel
-        return kernel.cross_chunk(kernel.Prepared(rows, ids), realizations, chunk, check_gamma(gamma))
+        return kernel.cross_chunk(prepared or prepare(rows, ids, method), realizations, chunk, check_gamma(gamma))
     with threadpool_limits(1):
         return _cross_chunk_serial(rows, ids, realizations, chunk, gamma)
 

@@ -150,17 +150,18 @@ def _versions() -> dict:
 
 def evaluate_chunk(rows: np.ndarray, ids: np.ndarray, worlds: Sequence[World], options: SimulatorOptions,
                    reward: RewardFunction, gamma: float,
-                   method: str = "low-rank") -> tuple[np.ndarray, np.ndarray, float]:
+                   method: str = "low-rank", prepared=None) -> tuple[np.ndarray, np.ndarray, float]:
     """One task: observe ``worlds`` and evaluate every policy in them, by ``method``.
 
     The policies are given as distinct rows ``rows`` ``(R, A)`` and the row
     each policy holds in each state, ``ids`` ``(K, |S|)``; ``method`` as in
-    :func:`robo.engine.batch.cross_chunk`. Returns ``U`` ``(K, len(worlds))``,
+    :func:`robo.engine.batch.cross_chunk`, with ``prepared`` made once for the run
+    (:func:`robo.engine.batch.prepare`). Returns ``U`` ``(K, len(worlds))``,
     the worlds' |S_E| and the seconds it took.
     """
     start = time.perf_counter()
     realizations = observe(worlds, options, reward)
-    U = batch.cross_chunk(rows, ids, realizations, np.arange(len(worlds)), gamma, method)
+    U = batch.cross_chunk(rows, ids, realizations, np.arange(len(worlds)), gamma, method, prepared)
     return U, realizations.n_states.copy(), time.perf_counter() - start
 
 
@@ -376,20 +377,22 @@ def _run(settings, policies, n_policies, evaluated, weight, options, reward, gam
 def _execute(client, tasks: dict, shared: tuple, save, advance) -> None:
     """Run ``evaluate_chunk`` on every task, calling ``save(i, ...)`` as each one finishes."""
     rows, ids, options, reward, gamma, method = shared
+    prepared = batch.prepare(rows, ids, method)  # once for the run, not once a task
     if client is None:
         for i, worlds in tasks.items():
-            save(i, *evaluate_chunk(rows, ids, worlds, options, reward, gamma, method))
+            save(i, *evaluate_chunk(rows, ids, worlds, options, reward, gamma, method, prepared))
             advance()
         return
     from dask.distributed import as_completed
     threads = sum(client.nthreads().values())
-    rows_f, ids_f = client.scatter([rows, ids], broadcast=True)
+    rows_f, ids_f, prepared_f = client.scatter([rows, ids, prepared], broadcast=True)
     queue = iter(tasks.items())
     index = {}
 
     def submit(item):
         i, worlds = item
-        f = client.submit(evaluate_chunk, rows_f, ids_f, worlds, options, reward, gamma, method, pure=False)
+        f = client.submit(evaluate_chunk, rows_f, ids_f, worlds, options, reward, gamma, method, prepared_f,
+                          pure=False)
         index[f] = i
         return f
 

@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 
 _EMPTY = -1
+DIRECT = 2  # calls of at most this many distinct policies solve each pair directly, without the inverse
 _LANE = 4  # rows of the elimination are padded to a multiple of this many entries
 _FLAGS = {"contract"}
 STATS = ("systems solved", "pairs", "pair flops", "world flops", "deviations")
@@ -143,6 +144,54 @@ def references(idsT, multiplicity, n_rows):
 
 
 @njit(cache=True, nogil=True, fastmath=_FLAGS)
+def _direct(rows, idsT, codes, pose, wt, n_of, successor_state, reward, lo, n, gamma, out, col, stats):
+    """Each of the ``K <= DIRECT`` policies' utility in one world by its own solve of
+    ``(I - gamma P_pi) v = r_pi`` (LU without pivoting, as in :func:`inverse`): ``2/3 n^3`` flops a
+    policy, where the updates need the inverse (``2 n^3``) first."""
+    K = idsT.shape[1]
+    n_actions = rows.shape[1]
+    A = np.empty((n, n))
+    v = np.empty(n)
+    for i in range(K):
+        for s in range(n):
+            for t in range(n):
+                A[s, t] = 0.0
+            rho = rows[idsT[codes[s], i]]
+            acc = 0.0
+            for e in range(n_of[s], n_of[s + 1]):
+                p = pose[e]
+                for a in range(n_actions):
+                    f = wt[e] * rho[a]
+                    acc += f * reward[p, a]
+                    A[s, successor_state[p, a] - lo] -= gamma * f
+            A[s, s] += 1.0
+            v[s] = acc
+        for j in range(n):  # L U = A in place, L v' = r_pi on the way
+            inv = 1.0 / A[j, j]
+            pivot = A[j, j + 1:]
+            for t in range(j + 1, n):
+                f = A[t, j] * inv
+                if f != 0.0:
+                    v[t] -= f * v[j]
+                    row = A[t, j + 1:]
+                    for u in range(n - j - 1):
+                        row[u] -= f * pivot[u]
+        total = 0.0
+        for jj in range(n):  # U v = v'
+            j = n - 1 - jj
+            acc = v[j]
+            for t in range(j + 1, n):
+                acc -= A[j, t] * v[t]
+            v[j] = acc / A[j, j]
+            total += v[j]
+        out[i, col] = total / n
+    fn = float(n)
+    stats[0] += K
+    stats[1] += K
+    stats[3] += K * (2.0 * fn * fn * fn / 3.0 + 2.0 * fn * fn)
+
+
+@njit(cache=True, nogil=True, fastmath=_FLAGS)
 def _world(rows, idsT, ref, codes, pose_state, successor_state, weight, reward, lo, n, gamma, out, col, stats):
     """Every policy's utility in one world of ``n >= 1`` states: ``out[:, col]``. See the module docstring."""
     K = idsT.shape[1]
@@ -168,6 +217,9 @@ def _world(rows, idsT, ref, codes, pose_state, successor_state, weight, reward, 
             pose[fill[s]] = p
             wt[fill[s]] = weight[p] / mass[s]
             fill[s] += 1
+    if K <= DIRECT:
+        _direct(rows, idsT, codes, pose, wt, n_of, successor_state, reward, lo, n, gamma, out, col, stats)
+        return
     r = np.zeros((n_actions, n))
     A0 = np.zeros((n, n))
     r0 = np.zeros(n)
