@@ -97,28 +97,36 @@ def evaluation_numbers(tables: dict) -> dict:
     sets = {"small": ev[ev.pairs == sizes[0]], "mid": ev[ev.pairs == sizes[len(sizes) // 2]],
             "big": ev[ev.pairs == sizes[-1]]}
 
-    def speed(frame, method):
-        return float(frame[frame.method.str.contains(method, regex=False)].speedup_vs_loop.iloc[0])
+    def row(frame, method):
+        return frame[frame.method.str.contains(f"method={method!r}", regex=False)].iloc[0]
+
+    def default(frame):  # the whole sets run the default method: "auto" (older tables: "low-rank")
+        return row(frame, "auto" if frame.method.str.contains("method='auto'", regex=False).any() else "low-rank")
 
     out = {f"{name}_pairs": int(frame.pairs.iloc[0]) for name, frame in sets.items()}
-    out.update({f"lowrank_{name}": speed(frame, "low-rank") for name, frame in sets.items()})
-    out.update({f"{m}_small": speed(sets["small"], m) for m in ("dense", "sparse", "iterative")})
-    big = sets["big"]
-    out["lowrank_big_rate"] = float(big[big.method.str.contains("low-rank")].pairs_per_s.iloc[0])
+    out.update({f"lowrank_{name}": float(row(frame, "low-rank").speedup_vs_loop) if name == "small" else
+                float(default(frame).speedup_vs_loop) for name, frame in sets.items()})
+    out.update({f"{m}_small": float(row(sets["small"], m).speedup_vs_loop) for m in ("dense", "sparse", "iterative")})
+    out["lowrank_big_rate"] = float(default(sets["big"]).pairs_per_s)
     return out
 
 
 def method_verdict(tables: dict) -> str:
-    """Which exact evaluation method of benchmark 4 is fastest on the smallest pair set, and which are slower than
-    the loop."""
+    """Which exact evaluation method of benchmark 4 is fastest on the smallest pair set, whether the default
+    (``"auto"``) picks it for a call of that size, and which methods are slower than the loop."""
+    from robo.engine.batch import resolve_method
     ev = tables["evaluation"]
     small = ev[(ev.pairs == ev.pairs.min()) & ev.method.str.startswith("robo.engine.batch.cross_utilities")]
     name = small.method.str.extract(r"method='([^']+)'")[0]
-    speed = dict(zip(name, small.speedup_vs_loop))
+    speed = {m: x for m, x in zip(name, small.speedup_vs_loop) if m != "auto"}
     fastest = max(speed, key=speed.get)
+    sizes = small.pairs_set.iloc[0].split(" policies x ")
+    picked = resolve_method("auto", int(sizes[0]), int(sizes[1].split()[0]))
+    text = (f"The default, `auto`, takes the {picked} method for a call of this size"
+            + (", the fastest of them here." if picked == fastest else
+               f"; the fastest here is {fastest}." if picked in speed else
+               f", which this table did not measure; the fastest it measured is {fastest}."))
     slower = [m for m, x in speed.items() if x < 1]
-    text = ("The low-rank method, the fastest of them here, is the default." if fastest == "low-rank" else
-            f"The default, the low-rank method, is not the fastest here: {fastest} is.")
     if slower:
         text += f" Slower than the plain loop: {', '.join(slower)}."
     return text
@@ -145,6 +153,8 @@ def roofline_numbers(tables: dict) -> dict:
             "compiled_gflops": float(comp.gflops_cpu), "lowrank_gflops": float(low.gflops_cpu),
             "dense_gflops": float(dense.gflops_cpu), "compiled_flops_per_pair": float(comp.flops_per_pair),
             "dense_flops_per_pair": float(dense.flops_per_pair),
+            "small_compiled_flops_per_pair": float(at("compiled", small).flops_per_pair),
+            "dense_pairs_per_s_share": float(dense.pairs_per_s / at("compiled", small).pairs_per_s),
             "compiled_pairs_per_s": float(comp.pairs_per_s), "lowrank_pairs_per_s": float(low.pairs_per_s),
             "compiled_vs_lowrank_big": float(comp.speedup_vs_low_rank),
             "compiled_vs_lowrank_big_cpu": float(comp.cpu_speedup_vs_low_rank),
@@ -171,7 +181,11 @@ def roofline_verdict(numbers: dict) -> str:
             f"{numbers['compiled_flops_per_pair']:,.0f} flops a pair at {gflops:.2f} GFLOP per CPU-second: "
             f"{gflops / gemm:.0%} of the large GEMM's rate and {gflops / solve:.0%} of the large solve's, "
             + ("above" if gflops > solve else "below") + " the solve's line and "
-            + ("above" if gflops > gemm else "below") + " the GEMM's.")
+            + ("above" if gflops > gemm else "below") + " the GEMM's."
+            + f" On the {numbers['roof_small_pairs']:,} sampled pairs the dense method spends "
+            f"{numbers['dense_flops_per_pair'] / numbers['small_compiled_flops_per_pair']:.0f} times the compiled "
+            f"kernel's flops a pair, at {numbers['dense_gflops']:.2f} GFLOP per CPU-second, and evaluates "
+            f"{numbers['dense_pairs_per_s_share']:.0%} as many pairs a second.")
 
 
 # --- The goals the fast path was built to meet ---------------------------------------------------------
