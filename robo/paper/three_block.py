@@ -8,6 +8,7 @@ import pandas as pd
 
 from robo import paths
 from robo.blockworld.families import parse_family
+from robo.blockworld.readings import Readings
 from robo.blockworld.rewards import RewardFunction
 from robo.blockworld.simulator import SimulatorOptions, World, format_cells
 from robo.formalism.mdp import GAMMA
@@ -21,12 +22,8 @@ ABOUT = ("The full three-block experiment, `robo rank --family three-block --jso
          "defaults), `cpus` the machine's cores, `cpu` their model, the peaks sampled every half second.")
 
 
-def settings(options: SimulatorOptions = DEFAULT_OPTIONS, reward: RewardFunction = DEFAULT_REWARD,
-             ties: str = "exact", gamma: float = GAMMA) -> dict:
-    """The chapter parameters of a run with these settings (the CLI's defaults unless given)."""
-    return {"gamma": gamma, "sensor_range": options.sensor_range, "far": reward.far, "lateral": options.lateral,
-            "bump": options.bump, "states": options.states, "estimate": options.estimate,
-            "inequalities": reward.inequalities, "precedence": reward.precedence, "ties": ties}
+# the readings the CLI's defaults run with; the tie rule picks deterministic optimal policies, which rank never uses
+RUN_SETTINGS = {k: v for k, v in Readings().flat().items() if k != "tie_rule"}
 
 
 def summarize_run(output: dict, best: int = 5, worst: int = 4, **measured) -> dict:
@@ -37,7 +34,7 @@ def summarize_run(output: dict, best: int = 5, worst: int = 4, **measured) -> di
     table = pd.DataFrame({"n_states": [w["n_states"] for w in worlds], "utility": [w["utility"] for w in worlds]})
     row = lambda i: {"rank": i + 1, "blocks": format_cells(worlds[i]["blocks"]),  # noqa: E731
                      "n_states": int(worlds[i]["n_states"]), "utility": float(worlds[i]["utility"])}
-    return {"about": ABOUT, "command": COMMAND, "family": output["family"], "settings": settings(), **measured,
+    return {"about": ABOUT, "command": COMMAND, "family": output["family"], "settings": RUN_SETTINGS, **measured,
             "n_worlds": len(worlds), "states_min": int(table.n_states.min()),
             "states_max": int(table.n_states.max()), "utility_mean": float(table.utility.mean()),
             "utility_median": float(table.utility.median()),
@@ -49,6 +46,50 @@ def three_block_record() -> dict:
     """The recorded full three-block run, ``robo/data/three_block_full_run.json`` (its keys are documented there)."""
     import json
     return json.loads(paths.data("three_block_full_run.json").read_text())
+
+
+def partial_run_record() -> dict | None:
+    """The latest full run that was stopped before it finished (``robo/data/three_block_partial_run.json``:
+    chunks done of all, wall time, the projected wall time), or None when there is none."""
+    import json
+    path = paths.data("three_block_partial_run.json")
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def partial_run_sentence(record: dict | None) -> str:
+    """:func:`partial_run_record` in words ("" when there is none)."""
+    if record is None:
+        return ""
+    load = max(record["load_average_start"][0], record["load_average_end"][0])
+    return (f"A later run with the compiled kernel (commit `{record['code']}`, {record['date']}, on "
+            f"{record['cpus']} cores of an {record['cpu']}, with other jobs holding the load average at up to "
+            f"{load:.1f}) was stopped after {record['wall_seconds'] / 60:.0f} minutes, "
+            f"{record['chunks_done']} of its {record['chunks']} chunks done: at that pace the whole run would have "
+            f"taken about {record['projected_wall_seconds'] / 60:.0f} minutes.")
+
+
+def live_generalization(world: World, family, options: SimulatorOptions = DEFAULT_OPTIONS,
+                        reward: RewardFunction = DEFAULT_REWARD, ties: str = "exact",
+                        gamma: float = GAMMA) -> dict:
+    """``world``'s random optimal policy evaluated over all of ``family`` now, timed: ``utility``, ``seconds``."""
+    import time
+
+    from robo.paper.experiments import generalize
+    start = time.perf_counter()
+    u = generalize(world, family, options, reward, ties, gamma)
+    return {"utility": u, "seconds": time.perf_counter() - start}
+
+
+def live_sentence(live: dict, record: dict, params: dict) -> str:
+    """:func:`live_generalization` of the recorded best world in words, checked against the record when the
+    settings are the record's."""
+    text = (f"Its random optimal policy scores {live['utility']:.3f} over all {record['n_worlds']:,} worlds, "
+            f"computed in {live['seconds']:.1f} s while this page was built")
+    if not matches_record(record, params):
+        return text + "; the record's settings differ from this page's, so the two need not agree."
+    recorded = record["best"][0]["utility"]
+    return text + (", as recorded." if round(live["utility"], 3) == round(recorded, 3) else
+                   f", where the record has {recorded:.3f}.")
 
 
 def recorded_trend(sources: Sequence[str] = ("one-block", "two-block"), options: SimulatorOptions = DEFAULT_OPTIONS,
