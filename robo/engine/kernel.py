@@ -16,6 +16,10 @@ threads run in parallel. Per world of ``n`` states:
    is eliminated in place over its first ``k`` pivots; its last entry is then the Schur
    complement ``c_D^T B^-1 w_D``. Policies whose restrictions to the world are equal are solved once.
 
+A call of at most :data:`DIRECT` distinct policies (one world's policy over a family, say) skips the
+inverse: each pair is one LU solve of ``(I - gamma P_pi) v = r_pi`` (``2/3 n^3`` flops against the
+inverse's ``2 n^3``), :func:`_direct`.
+
 No pivoting is needed, and none is done. ``I - gamma P_0`` is strictly diagonally dominant by rows.
 ``B`` is the ``D x D`` block of ``(I - gamma P_pi) M``, so its leading ``j x j`` minor is
 ``det(I - gamma P_j) / det(I - gamma P_0)``, with ``pi_j`` the reference changed in the first ``j``
