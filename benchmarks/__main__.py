@@ -66,7 +66,9 @@ def main(argv=None) -> int:
     path = args.out / "machine.json"
     record = json.loads(path.read_text()) if path.exists() else {}
     runs = record.get("runs", {})
-    runs.update({name: {k: info[k] for k in ("date", "commit", "quick", "load_average_start", "load_average_end")}
+    # each run names its machine too: runs of some benchmarks may come from another machine than the rest
+    runs.update({name: {k: info[k] for k in ("date", "commit", "quick", "load_average_start", "load_average_end",
+                                             "cpu", "cpu_count")}
                  | {"seconds": info["seconds"][name]} for name in names})
     checks = {k: v for k, v in {**record, **info}.items() if k.startswith("check-")}
     machine = {k: v for k, v in info.items()

@@ -49,7 +49,7 @@ def machine_limits(size: int, repeats: int = 3) -> list[dict]:
                                 (f"numpy.linalg.solve {size} x {size} (1 BLAS thread)",
                                  2 / 3 * size ** 3 + 2 * size ** 2, lambda: np.linalg.solve(A, b))):
             wall, cpu, _ = clock(fn, repeats)
-            rows.append({"kind": "machine", "pairs_set": "", "method": what, "workers": 1, "pairs": np.nan,
+            rows.append({"kind": "machine", "pairs_set": "", "method": what, "workers": 1, "pairs": pd.NA,
                          "flops": flops, "wall_s": wall, "cpu_s": cpu, "repeats": repeats})
     return rows
 
@@ -104,6 +104,7 @@ def roofline_table(sets, repeats: dict, size: int) -> pd.DataFrame:
             row["systems_solved"] = stats["systems solved"]
             row["mean_deviations_per_world"] = stats["deviations"] / W
     table = pd.DataFrame(rows)
+    table["pairs"] = table["pairs"].astype("Int64")  # exact in the CSV, whatever the float format
     table["flops_per_pair"] = table.flops / table.pairs
     table["gflops_wall"] = table.flops / table.wall_s / 1e9
     table["gflops_cpu"] = table.flops / table.cpu_s / 1e9
