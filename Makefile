@@ -49,7 +49,7 @@ pdf: $(STAMP) _build/html/index.html
 browser-test: $(STAMP)
 	ROBO_BOOK_HTML=_build/html $(BIN)/python -m pytest tests/test_browser.py
 
-# Side-by-side timings (not part of the tests): 11 to 15 minutes on 2 cores; tables to benchmarks/results/.
+# Side-by-side timings (not part of the tests): 15 to 20 minutes on 2 cores; tables to benchmarks/results/.
 # Their reference solver (pymdptoolbox) is pinned in requirements-benchmark.txt, which the tests never need.
 benchmark: $(STAMP)
 	$(BIN)/python -m pip install --quiet -r requirements-benchmark.txt
