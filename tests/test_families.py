@@ -57,3 +57,12 @@ def test_a_subset_named_like_a_complete_family_is_ranked_without_the_shortcut():
     assert np.abs(table.utility.to_numpy() - alone).max() < 1e-9
     shortcut, _ = batch.generalization_utilities(subset.worlds, closed_under_symmetry=True)
     assert np.abs(shortcut - alone).max() > 1e-6  # what the name-based shortcut would have given
+
+
+def test_all_worlds_are_the_checked_worlds_of_their_cells():
+    # all_worlds skips World's checks (World.trusted): each world equals the checked one of its cells
+    from robo.blockworld.families import all_worlds
+    for n in (0, 1, 2):
+        worlds = all_worlds(n)
+        assert all(World(w.blocks) == w and hash(World(w.blocks)) == hash(w) for w in worlds)
+        assert len(set(worlds)) == len(worlds)

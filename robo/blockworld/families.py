@@ -42,7 +42,8 @@ class Family:
 
 def all_worlds(n_blocks: int) -> tuple[World, ...]:
     """Every world with ``n_blocks`` blocks, in lexicographic order of their cells."""
-    return tuple(World(tuple(divmod(c, SIZE) for c in cells))
+    # the cells come valid, distinct and in order: the worlds skip World's checks
+    return tuple(World.trusted(tuple(divmod(c, SIZE) for c in cells))
                  for cells in combinations(range(N_CELLS), n_blocks))
 
 

@@ -178,7 +178,9 @@ def _observe(worlds: tuple, options: SimulatorOptions, reward: RewardFunction) -
 
     space_size = state_action_space(options.sensor_range).n_states
     key = np.arange(n_worlds)[:, None] * space_size + code
-    states_key = np.unique(key[shown])
+    seen = np.zeros(n_worlds * space_size, bool)  # the distinct keys, sorted: np.unique without its sort
+    seen[key[shown]] = True
+    states_key = np.flatnonzero(seen)
     offsets = np.searchsorted(states_key, np.arange(n_worlds + 1) * space_size)
     states = states_key % space_size
     pos = np.searchsorted(states_key, key).clip(0, max(states_key.size - 1, 0))

@@ -138,6 +138,14 @@ class World:
         object.__setattr__(self, "blocks", tuple(sorted(cells)))
 
     @classmethod
+    def trusted(cls, blocks: tuple[tuple[int, int], ...]) -> World:
+        """The world of ``blocks`` without the checks: only for cells known to be valid, distinct, sorted tuples
+        (a family's own enumeration)."""
+        world = object.__new__(cls)
+        object.__setattr__(world, "blocks", blocks)
+        return world
+
+    @classmethod
     def parse(cls, cells: Iterable[str]) -> World:
         """Build a world from CLI cells such as ``["3,4", "0,0"]``."""
         return cls(tuple(parse_cell(c) for c in cells))
