@@ -49,7 +49,8 @@ def test_summarize_run_keeps_the_record_format():
     record = three_block.summarize_run({"family": "three-block", "worlds": worlds}, best=2, worst=2,
                                        wall_seconds=12.5, cpus=2, cpu="a CPU")
     old = three_block.three_block_record()
-    assert set(old) - {"date", "code", "peak_tree_rss_mb", "peak_process_rss_mb"} <= set(record)
+    measured = {"date", "code", "peak_tree_rss_mb", "peak_process_rss_mb", "load_average_start", "load_average_end"}
+    assert set(old) - measured <= set(record)  # what is not measured comes from the output
     assert record["settings"] == old["settings"] and record["n_worlds"] == 6 and record["wall_seconds"] == 12.5
     assert [r["rank"] for r in record["best"] + record["worst"]] == [1, 2, 5, 6]
     assert record["best"][0] == {"rank": 1, "blocks": "0,0 2,3 5,5", "n_states": 150, "utility": 8.0}
