@@ -169,7 +169,8 @@ def test_engine_rejects_bad_settings(kw, message):
 
 
 ROBO = [sys.executable, "-m", "robo.cli"]
-KILLED = ["rank", "--family", "random:3:100:2", "--json", "--no-progress"]
+# enough chunks (about 200) that the run is still going when the test has seen 8 of them, even on a busy machine
+KILLED = ["rank", "--family", "random:3:400:2", "--json", "--no-progress"]
 
 
 def test_a_killed_run_resumes_without_losing_or_recomputing_a_chunk(tmp_path):
@@ -188,7 +189,7 @@ def test_a_killed_run_resumes_without_losing_or_recomputing_a_chunk(tmp_path):
         os.killpg(proc.pid, signal.SIGKILL)  # a crash: no chance to clean up
         proc.wait()
     before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in chunks.glob("*.npz")}
-    n_chunks = -(-len(batch.plan(parse_family("random:3:100:2").worlds).evaluated) // 2)
+    n_chunks = -(-len(batch.plan(parse_family(KILLED[2]).worlds).evaluated) // 2)
     assert 8 <= len(before) < n_chunks
 
     # resumed here on another scheduler: the run directory does not depend on it

@@ -18,7 +18,8 @@ import pandas as pd
 from robo import paths
 from robo.book.scorecard import join_and
 
-TABLES = ("two_block", "two_block_symmetry", "value_iteration", "evaluation", "scaling", "memory")
+TABLES = ("two_block", "two_block_symmetry", "value_iteration", "evaluation", "scaling", "roofline", "kernel_scaling",
+          "memory")
 STAGES = ("build", "solve", "cross-evaluation")
 
 
@@ -96,31 +97,95 @@ def evaluation_numbers(tables: dict) -> dict:
     sets = {"small": ev[ev.pairs == sizes[0]], "mid": ev[ev.pairs == sizes[len(sizes) // 2]],
             "big": ev[ev.pairs == sizes[-1]]}
 
-    def speed(frame, method):
-        return float(frame[frame.method.str.contains(method, regex=False)].speedup_vs_loop.iloc[0])
+    def row(frame, method):
+        return frame[frame.method.str.contains(f"method={method!r}", regex=False)].iloc[0]
+
+    def default(frame):  # the whole sets run the default method: "auto" (older tables: "low-rank")
+        return row(frame, "auto" if frame.method.str.contains("method='auto'", regex=False).any() else "low-rank")
 
     out = {f"{name}_pairs": int(frame.pairs.iloc[0]) for name, frame in sets.items()}
-    out.update({f"lowrank_{name}": speed(frame, "low-rank") for name, frame in sets.items()})
-    out.update({f"{m}_small": speed(sets["small"], m) for m in ("dense", "sparse", "iterative")})
-    big = sets["big"]
-    out["lowrank_big_rate"] = float(big[big.method.str.contains("low-rank")].pairs_per_s.iloc[0])
+    out.update({f"lowrank_{name}": float(row(frame, "low-rank").speedup_vs_loop) if name == "small" else
+                float(default(frame).speedup_vs_loop) for name, frame in sets.items()})
+    out.update({f"{m}_small": float(row(sets["small"], m).speedup_vs_loop) for m in ("dense", "sparse", "iterative")})
+    out["lowrank_big_rate"] = float(default(sets["big"]).pairs_per_s)
     return out
 
 
 def method_verdict(tables: dict) -> str:
-    """Which exact evaluation method of benchmark 4 is fastest on the smallest pair set, and which are slower than
-    the loop."""
+    """Which exact evaluation method of benchmark 4 is fastest on the smallest pair set, whether the default
+    (``"auto"``) picks it for a call of that size, and which methods are slower than the loop."""
+    from robo.engine.batch import resolve_method
     ev = tables["evaluation"]
     small = ev[(ev.pairs == ev.pairs.min()) & ev.method.str.startswith("robo.engine.batch.cross_utilities")]
     name = small.method.str.extract(r"method='([^']+)'")[0]
-    speed = dict(zip(name, small.speedup_vs_loop))
+    speed = {m: x for m, x in zip(name, small.speedup_vs_loop) if m != "auto"}
     fastest = max(speed, key=speed.get)
+    sizes = small.pairs_set.iloc[0].split(" policies x ")
+    picked = resolve_method("auto", int(sizes[0]), int(sizes[1].split()[0]))
+    text = (f"The default, `auto`, takes the {picked} method for a call of this size"
+            + (", the fastest of them here." if picked == fastest else
+               f"; the fastest here is {fastest}." if picked in speed else
+               f", which this table did not measure; the fastest it measured is {fastest}."))
     slower = [m for m, x in speed.items() if x < 1]
-    text = ("The low-rank method, the fastest of them here, is the default." if fastest == "low-rank" else
-            f"The default, the low-rank method, is not the fastest here: {fastest} is.")
     if slower:
         text += f" Slower than the plain loop: {', '.join(slower)}."
     return text
+
+
+def roofline_numbers(tables: dict) -> dict:
+    """The roofline benchmark: the machine's limits (a large GEMM and solve on one core, same run) and each
+    exact kernel's rate, flops per pair and ratio on the largest pair set (``big``) and the smallest (``small``).
+
+    Rates are per CPU-second (``gflops_cpu``), comparable with the one-core limits on a shared machine."""
+    t = tables["roofline"]
+    machine = t[t.kind == "machine"]
+    kernels = t[t.kind == "kernel"]
+    sizes = np.sort(kernels.pairs.unique())
+
+    def at(method, pairs):
+        return kernels[(kernels.method == method) & (kernels.pairs == pairs)].iloc[0]
+
+    big, small = sizes[-1], sizes[0]
+    comp, low, dense = at("compiled", big), at("low-rank", big), at("dense", small)
+    gemm = float(_row(machine, "method", "numpy GEMM").gflops_cpu)
+    solve = float(_row(machine, "method", "numpy.linalg.solve").gflops_cpu)
+    return {"gemm_gflops": gemm, "big_solve_gflops": solve, "roof_big_pairs": int(big), "roof_small_pairs": int(small),
+            "compiled_gflops": float(comp.gflops_cpu), "lowrank_gflops": float(low.gflops_cpu),
+            "dense_gflops": float(dense.gflops_cpu), "compiled_flops_per_pair": float(comp.flops_per_pair),
+            "dense_flops_per_pair": float(dense.flops_per_pair),
+            "small_compiled_flops_per_pair": float(at("compiled", small).flops_per_pair),
+            "dense_pairs_per_s_share": float(dense.pairs_per_s / at("compiled", small).pairs_per_s),
+            "compiled_pairs_per_s": float(comp.pairs_per_s), "lowrank_pairs_per_s": float(low.pairs_per_s),
+            "compiled_vs_lowrank_big": float(comp.speedup_vs_low_rank),
+            "compiled_vs_lowrank_big_cpu": float(comp.cpu_speedup_vs_low_rank),
+            "compiled_vs_lowrank_small": float(at("compiled", small).speedup_vs_low_rank),
+            "compiled_fraction_of_gemm": float(comp.gflops_cpu) / gemm,
+            "compiled_max_difference": float(kernels[kernels.method.str.startswith("compiled")]
+                                             .max_difference_vs_low_rank.max())}
+
+
+def cost_exponent(table: pd.DataFrame, kind: str, x: str, y: str) -> float:
+    """The slope of ``log y`` against ``log x`` over the rows of ``kind`` in the kernel-scaling table, with the
+    most policies: how the compiled kernel's cost grows (``x="n_states_mean"``, ``y="ms_per_world_cpu"``: with
+    the states; ``x="pairs"``, ``y="cpu_s"``: with the pairs)."""
+    rows = table[table.kind == kind]
+    if kind == "states":
+        rows = rows[rows.policies == rows.policies.max()]
+    return float(np.polyfit(np.log(rows[x].astype(float)), np.log(rows[y].astype(float)), 1)[0])
+
+
+def roofline_verdict(numbers: dict) -> str:
+    """Where the compiled kernel sits against the machine's limits, in words, from :func:`roofline_numbers`."""
+    gflops, gemm, solve = numbers["compiled_gflops"], numbers["gemm_gflops"], numbers["big_solve_gflops"]
+    return (f"On the {numbers['roof_big_pairs']:,} pairs the compiled kernel does about "
+            f"{numbers['compiled_flops_per_pair']:,.0f} flops a pair at {gflops:.2f} GFLOP per CPU-second: "
+            f"{gflops / gemm:.0%} of the large GEMM's rate and {gflops / solve:.0%} of the large solve's, "
+            + ("above" if gflops > solve else "below") + " the solve's line and "
+            + ("above" if gflops > gemm else "below") + " the GEMM's."
+            + f" On the {numbers['roof_small_pairs']:,} sampled pairs the dense method spends "
+            f"{numbers['dense_flops_per_pair'] / numbers['small_compiled_flops_per_pair']:.0f} times the compiled "
+            f"kernel's flops a pair, at {numbers['dense_gflops']:.2f} GFLOP per CPU-second, and evaluates "
+            f"{numbers['dense_pairs_per_s_share']:.0%} as many pairs a second.")
 
 
 # --- The goals the fast path was built to meet ---------------------------------------------------------
@@ -149,6 +214,8 @@ GOALS = (
     Goal("batched evaluation against the per-pair loop, on {small_pairs:,} pairs", "lowrank_small", 20.0, False, "×"),
     Goal("the same on {mid_pairs:,} pairs (the experiment with symmetry)", "lowrank_mid", 20.0, False, "×"),
     Goal("the same on {big_pairs:,} pairs (the experiment without symmetry)", "lowrank_big", 20.0, False, "×"),
+    Goal("the compiled kernel against the low-rank kernel on {roof_big_pairs:,} pairs, in the same run",
+         "compiled_vs_lowrank_big", 5.0, False, "×"),
     Goal("solving every two-block realization against pymdptoolbox, its own stopping rule", "pmdp_speedup", 5.0,
            False, "×"),
     Goal("the same, pymdptoolbox run for robo's sweeps (same values)", "pmdp_same_speedup", 5.0, False, "×"),

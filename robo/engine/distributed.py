@@ -154,17 +154,18 @@ def _versions() -> dict:
 
 def evaluate_chunk(rows: np.ndarray, ids: np.ndarray, worlds: Sequence[World], options: SimulatorOptions,
                    reward: RewardFunction, gamma: float,
-                   method: str = "low-rank") -> tuple[np.ndarray, np.ndarray, float]:
+                   method: str = "low-rank", prepared=None) -> tuple[np.ndarray, np.ndarray, float]:
     """One task: observe ``worlds`` and evaluate every policy in them, by ``method``.
 
     The policies are given as distinct rows ``rows`` ``(R, A)`` and the row
     each policy holds in each state, ``ids`` ``(K, |S|)``; ``method`` as in
-    :func:`robo.engine.batch.cross_chunk`. Returns ``U`` ``(K, len(worlds))``,
+    :func:`robo.engine.batch.cross_chunk`, with ``prepared`` made once for the run
+    (:func:`robo.engine.batch.prepare`). Returns ``U`` ``(K, len(worlds))``,
     the worlds' |S_E| and the seconds it took.
     """
     start = time.perf_counter()
     realizations = observe(worlds, options, reward)
-    U = batch.cross_chunk(rows, ids, realizations, np.arange(len(worlds)), gamma, method)
+    U = batch.cross_chunk(rows, ids, realizations, np.arange(len(worlds)), gamma, method, prepared)
     return U, realizations.n_states.copy(), time.perf_counter() - start
 
 
@@ -323,8 +324,9 @@ def _run(settings, policies, n_policies, evaluated, weight, options, reward, gam
         if chunk["U"].shape != (n_policies, w) or chunk["n_states"].shape != (w,):
             raise ValueError(f"shape {chunk['U'].shape} where ({n_policies}, {w}) was expected")
 
-    def shared(run_dir):
-        return _open_policies(run_dir, n_policies, policies)
+    def shared(run_dir):  # the policies, and what the method prepares of them once for the run, not once a task
+        rows, ids = _open_policies(run_dir, n_policies, policies)
+        return rows, ids, batch.prepare(rows, ids, method)
 
     tasks = [(tuple(evaluated[lo:hi]), options, reward, gamma, method) for lo, hi in bounds]
     cost = run_chunks(settings, tasks, _evaluate_task, engine, check=check, shared=shared,
@@ -341,8 +343,8 @@ def _run(settings, policies, n_policies, evaluated, weight, options, reward, gam
     return u, np.concatenate(n_states) if n_states else np.zeros(0, np.int64), cost
 
 
-def _evaluate_task(rows, ids, worlds, options, reward, gamma, method) -> dict:
-    U, n_states, seconds = evaluate_chunk(rows, ids, worlds, options, reward, gamma, method)
+def _evaluate_task(rows, ids, prepared, worlds, options, reward, gamma, method) -> dict:
+    U, n_states, seconds = evaluate_chunk(rows, ids, worlds, options, reward, gamma, method, prepared)
     return {"U": U, "n_states": n_states, "seconds": seconds}
 
 
