@@ -127,11 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
         "resumable chunks on Dask", f"Families of more than {DASK_WORLDS:,} worlds (three-block) run in chunks kept "
         "on disk, so that an interrupted run resumes; any option here does so for every family. The numbers are "
         "the same either way.")
-    run.add_argument("--scheduler", type=_scheduler, metavar="ADDRESS",
-                     help="local (default: a cluster of worker processes here), synchronous (this process) "
-                          "or the address tcp://HOST:PORT of a running Dask scheduler")
-    run.add_argument("--workers", type=_positive, metavar="N", help="worker processes of the local cluster "
-                     "(default: one per core)")
+    _cluster_arguments(run)
     run.add_argument("--chunk-worlds", type=_positive, metavar="N", help="evaluation worlds per chunk (default 32)")
     run.add_argument("--run-dir", metavar="PATH", help="where the run is kept (default: a directory named for its "
                      "settings under $ROBO_CACHE or ~/.cache/robo/runs)")
@@ -183,15 +179,19 @@ def build_parser() -> argparse.ArgumentParser:
     screen.add_argument("--exhaustive-blocks", type=_bounded("exhaustive blocks", 0, 63), metavar="N",
                         help="the block count to screen, 0 to 63 (five blocks take minutes, six about 1.5 hours on "
                              "one core)")
-    screen.add_argument("--scheduler", type=_scheduler, metavar="ADDRESS",
-                        help="local (default: a cluster of worker processes here), synchronous (this process) "
-                             "or the address tcp://HOST:PORT of a running Dask scheduler")
-    screen.add_argument("--workers", type=_positive, metavar="N", help="worker processes of the local cluster "
-                        "(default: one per core)")
+    _cluster_arguments(screen)
     screen.add_argument("--run-dir", metavar="PATH", help="where the run is kept (default: a directory named for "
                         "its settings under $ROBO_CACHE or .cache/robo/runs)")
     return parser
 
+
+def _cluster_arguments(group) -> None:
+    """``--scheduler`` and ``--workers``, for the commands that run in resumable chunks."""
+    group.add_argument("--scheduler", type=_scheduler, metavar="ADDRESS",
+                       help="local (default: a cluster of worker processes here), synchronous (this process) "
+                            "or the address tcp://HOST:PORT of a running Dask scheduler")
+    group.add_argument("--workers", type=_positive, metavar="N", help="worker processes of the local cluster "
+                       "(default: one per core)")
 
 def _natural(name: str, least: int):
     def parse(text: str) -> int:

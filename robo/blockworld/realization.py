@@ -35,6 +35,18 @@ from robo.blockworld.simulator import (
 from robo.formalism.mdp import MDP, Environment, StateActionSpace
 
 
+def members_of(union, members: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``offsets, states, pose_state, successor_state`` of the members ``members`` of a union of worlds (any value
+    with those four arrays), in that order, with their state indices renumbered for the smaller union."""
+    offsets = np.concatenate([[0], np.cumsum(np.diff(union.offsets)[members])])
+    shift = (offsets[:-1] - union.offsets[members])[:, None]
+    pose_state = np.where(union.pose_state[members] >= 0, union.pose_state[members] + shift, -1)
+    successor = np.where(union.successor_state[members] >= 0, union.successor_state[members] + shift[..., None], -1)
+    states = (np.concatenate([union.states[union.offsets[w]:union.offsets[w + 1]] for w in members])
+              if members.size else union.states[:0])
+    return offsets, states, pose_state, successor
+
+
 @dataclass(frozen=True, eq=False)
 class Realization(MDP):
     """The MDP (E, R) observed in one world: a realization of the Robo state action space."""
@@ -97,12 +109,7 @@ class Realizations:
     def subset(self, members) -> Realizations:
         """The realizations of the given members only, in that order."""
         members = np.asarray(members, np.int64)
-        sizes = self.n_states[members]
-        offsets = np.concatenate([[0], np.cumsum(sizes)])
-        shift = (offsets[:-1] - self.offsets[members])[:, None]
-        pose_state = np.where(self.pose_state[members] >= 0, self.pose_state[members] + shift, -1)
-        successor = np.where(self.successor_state[members] >= 0, self.successor_state[members] + shift[..., None], -1)
-        states = np.concatenate([self.local_states(w) for w in members]) if members.size else self.states[:0]
+        offsets, states, pose_state, successor = members_of(self, members)
         return Realizations(tuple(self.worlds[w] for w in members), self.options, self.reward_function, offsets,
                             states, pose_state, successor, self.weight[members], self.reward[members])
 

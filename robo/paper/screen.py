@@ -44,6 +44,7 @@ import scipy
 import scipy.sparse as sp
 
 from robo import __version__
+from robo.blockworld.realization import members_of
 from robo.blockworld.rewards import RewardFunction
 from robo.blockworld.simulator import (
     N_CELLS,
@@ -193,13 +194,7 @@ class Observed:
     def subset(self, members) -> Observed:
         """The layouts ``members`` only, in that order."""
         members = np.asarray(members, np.int64)
-        sizes = self.n_states[members]
-        offsets = np.concatenate([[0], np.cumsum(sizes)])
-        shift = (offsets[:-1] - self.offsets[members])[:, None]
-        pose_state = np.where(self.pose_state[members] >= 0, self.pose_state[members] + shift, -1)
-        successor = np.where(self.successor_state[members] >= 0, self.successor_state[members] + shift[..., None], -1)
-        states = (np.concatenate([self.local_states(w) for w in members]) if members.size else self.states[:0])
-        return Observed(offsets, states, pose_state, successor, self.reward[members])
+        return Observed(*members_of(self, members), self.reward[members])
 
 
 def check_readings(options: SimulatorOptions) -> None:
