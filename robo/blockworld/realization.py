@@ -13,6 +13,7 @@ every MDP built from it share one source of truth: :func:`robo.blockworld.simula
 """
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
@@ -103,6 +104,16 @@ class Realizations:
     def world_of(self) -> np.ndarray:
         return np.repeat(np.arange(len(self)), self.n_states)
 
+    @cached_property
+    def observed_digest(self) -> str:
+        """A hash of what S_E and P of every member are computed from (not R)."""
+        return _digest(self.offsets, self.states, self.pose_state, self.successor_state, self.weight)
+
+    @cached_property
+    def digest(self) -> str:
+        """A hash of every member's realization, R included: equal hashes, equal MDPs."""
+        return _digest(self.observed_digest.encode(), self.reward)
+
     def local_states(self, w: int) -> np.ndarray:
         return self.states[self.offsets[w]:self.offsets[w + 1]]
 
@@ -140,6 +151,13 @@ class Realizations:
 
     def __iter__(self):
         return (self[w] for w in range(len(self)))
+
+
+def _digest(*parts) -> str:
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(np.ascontiguousarray(part).tobytes() if isinstance(part, np.ndarray) else part)
+    return digest.hexdigest()
 
 
 OBSERVE_CHUNK = 1024  # worlds observed at once: bounds the temporaries (about 90 MB) of a large family

@@ -18,6 +18,7 @@ occupancy array ``blocks[w, row, col]`` (bool, shape ``(W, 8, 8)``).
 """
 from __future__ import annotations
 
+import hashlib
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -275,10 +276,22 @@ def long_run_visits(successor: np.ndarray, free: np.ndarray) -> np.ndarray:
     The Cesaro limit of the pose chain under uniformly random actions, started
     uniformly on the free poses: each closed class of the chain keeps its
     stationary distribution, weighted by the chance of ending up in it.
-    Shape ``(W, 256)``; transient poses get 0.
+    Shape ``(W, 256)``, read-only; transient poses get 0. The last few answers are kept: readings
+    that move the robot alike (another reward, another S_E) share their chain.
     """
-    with threadpool_limits(1):  # many small solves: BLAS threads only get in each other's way
-        return _long_run_visits(successor, free)
+    key = hashlib.sha256(f"{successor.shape} {free.shape}".encode() + np.ascontiguousarray(successor).tobytes()
+                         + np.ascontiguousarray(free).tobytes()).digest()
+    if key not in _VISITS:
+        with threadpool_limits(1):  # many small solves: BLAS threads only get in each other's way
+            visits = _long_run_visits(successor, free)
+        visits.flags.writeable = False
+        _VISITS[key] = visits
+        while len(_VISITS) > 8:
+            _VISITS.pop(next(iter(_VISITS)))
+    return _VISITS[key]
+
+
+_VISITS: dict = {}  # long_run_visits' last answers, oldest first
 
 
 def _long_run_visits(successor: np.ndarray, free: np.ndarray) -> np.ndarray:

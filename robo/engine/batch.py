@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -26,7 +27,7 @@ from robo.blockworld.realization import Realizations, observe
 from robo.blockworld.rewards import RewardFunction
 from robo.blockworld.simulator import SimulatorOptions
 from robo.formalism.mdp import ACCURACY, GAMMA, check_choice, check_gamma, sweep_bound
-from robo.formalism.policies import EXACT_TOLERANCE, TIES
+from robo.formalism.policies import EXACT_TOLERANCE, TIES, WARM_SWEEPS
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,15 +125,19 @@ def evaluate(m: UnionMDP, policy: np.ndarray, gamma: float = GAMMA) -> np.ndarra
     return sla.splu(A).solve(r_pi)
 
 
-def optimal_values(m: UnionMDP, gamma: float = GAMMA, accuracy: float = ACCURACY) -> tuple[np.ndarray, np.ndarray]:
+def optimal_values(m: UnionMDP, gamma: float = GAMMA, warm_sweeps: int = WARM_SWEEPS
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`robo.formalism.policies.optimal_values` on every member: V* and Q* to machine precision."""
-    q = value_iteration(m, gamma, accuracy).q
-    greedy = q.argmax(0)
+    gamma = check_gamma(gamma)
+    v = np.zeros(m.n_states)
+    for _ in range(warm_sweeps):
+        v = m.backup(v, gamma).max(0, initial=-np.inf)
+    greedy = m.backup(v, gamma).argmax(0)
     for _ in range(10_000):
         v = evaluate(m, np.eye(m.n_actions)[greedy], gamma)
         q = m.backup(v, gamma)
         scale = np.maximum.reduceat(np.abs(v), m.offsets[:-1]).clip(1.0)[_world_of(m)]
-        better = q.max(0) > v + EXACT_TOLERANCE * scale
+        better = q.max(0, initial=-np.inf) > v + EXACT_TOLERANCE * scale
         if not better.any():
             return v, q
         greedy = np.where(better, q.argmax(0), greedy)
@@ -591,7 +596,15 @@ class Plan:
 
 
 def plan(worlds, closed_under_symmetry: bool = False, use_symmetry: bool = True) -> Plan:
-    """The :class:`Plan` of the experiment on ``worlds``; ``use_symmetry=False`` shares nothing."""
+    """The :class:`Plan` of the experiment on ``worlds``; ``use_symmetry=False`` shares nothing.
+
+    The last few plans are kept (read-only): the experiments of many readings on one family share theirs.
+    """
+    return _plan(tuple(worlds), bool(closed_under_symmetry), bool(use_symmetry))
+
+
+@lru_cache(maxsize=8)
+def _plan(worlds: tuple, closed_under_symmetry: bool, use_symmetry: bool) -> Plan:
     worlds = list(worlds)
     rotation = symmetry.classes(worlds, range(4)) if use_symmetry else np.arange(len(worlds))
     _, rep, weight = np.unique(rotation, return_index=True, return_counts=True)
@@ -600,7 +613,10 @@ def plan(worlds, closed_under_symmetry: bool = False, use_symmetry: bool = True)
         group = symmetry.classes(worlds)
     else:
         trained, group = np.arange(rep.size), rotation
-    return Plan(rep, weight, trained, _class_index(group, rep[trained]), _class_index(rotation, rep))
+    arrays = rep, weight, trained, _class_index(group, rep[trained]), _class_index(rotation, rep)
+    for a in arrays:
+        a.flags.writeable = False
+    return Plan(*arrays)
 
 
 def family_means(blocks, weight) -> np.ndarray:

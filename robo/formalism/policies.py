@@ -15,6 +15,7 @@ from robo.formalism.mdp import (
     Environment,
     action_values,
     check_choice,
+    check_gamma,
     check_policy,
     evaluate,
     value_iteration,
@@ -28,6 +29,7 @@ PREFERENCES = {"first": (0, 1, 2), "last": (2, 1, 0), "forward-right-left": (0, 
                "left-forward-right": (1, 0, 2), "left-right-forward": (1, 2, 0), "right-forward-left": (2, 0, 1)}
 TIE_RULES = tuple(PREFERENCES)
 EXACT_TOLERANCE = 1e-9
+WARM_SWEEPS = 20  # Bellman sweeps before policy iteration: two or three evaluations follow, not ten (benchmarks)
 
 
 def random_policy(n_states: int, n_actions: int = 3) -> np.ndarray:
@@ -35,20 +37,24 @@ def random_policy(n_states: int, n_actions: int = 3) -> np.ndarray:
     return np.full((n_states, n_actions), 1.0 / n_actions)
 
 
-def optimal_values(mdp: MDP, gamma: float = GAMMA, accuracy: float = ACCURACY) -> tuple[np.ndarray, np.ndarray]:
+def optimal_values(mdp: MDP, gamma: float = GAMMA, warm_sweeps: int = WARM_SWEEPS) -> tuple[np.ndarray, np.ndarray]:
     """V* and Q* to machine precision.
 
-    Value iteration to ``accuracy``, then policy iteration from its greedy
+    ``warm_sweeps`` Bellman sweeps from ``v = 0``, then policy iteration from their greedy
     policy: evaluate exactly, improve, and stop when no action improves by
-    more than round-off. Returns ``(v, q)``, shapes ``(n,)`` and ``(A, n)``.
+    more than round-off. The sweeps only choose where policy iteration starts
+    (fewer iterations), not where it ends. Returns ``(v, q)``, shapes ``(n,)`` and ``(A, n)``.
     """
-    q = value_iteration(mdp, gamma, accuracy).q
-    greedy = q.argmax(0)
+    gamma = check_gamma(gamma)
+    v = np.zeros(mdp.n_states)
+    for _ in range(warm_sweeps):
+        v = action_values(mdp, v, gamma).max(0, initial=-np.inf)
+    greedy = action_values(mdp, v, gamma).argmax(0)
     for _ in range(10_000):
-        pi = np.eye(q.shape[0])[greedy]
+        pi = np.eye(mdp.r.shape[0])[greedy]
         v = evaluate(mdp, pi, gamma)
         q = action_values(mdp, v, gamma)
-        better = q.max(0) > v + EXACT_TOLERANCE * max(1.0, np.abs(v).max(initial=0))
+        better = q.max(0, initial=-np.inf) > v + EXACT_TOLERANCE * max(1.0, np.abs(v).max(initial=0))
         if not better.any():
             return v, q
         greedy = np.where(better, q.argmax(0), greedy)

@@ -83,8 +83,8 @@ class Trained:
         """A hash of everything :meth:`utilities` computes its numbers from: equal hashes, equal numbers."""
         R, p = self.realizations, self.plan
         digest = hashlib.sha256(f"{self.name} {float(self.gamma)!r}".encode())
-        for part in (R.offsets, R.states, R.pose_state, R.successor_state, R.weight, R.reward, self.policies,
-                     p.weight, p.policy_of, p.class_of):
+        digest.update(R.digest.encode())
+        for part in (self.policies, p.weight, p.policy_of, p.class_of):
             digest.update(np.ascontiguousarray(part).tobytes())
         return digest.hexdigest()
 

@@ -192,7 +192,7 @@ class _Stages:
         so one world of each rotation class (those the plan evaluates in) stands for it."""
         from robo.paper.experiments import realization_counts
         R = self.realizations("two-block", s["options"], s["reward"])  # any reward: the counts read S_E and P
-        key = _digest(R.offsets, R.states, R.pose_state, R.successor_state, R.weight)
+        key = R.observed_digest
         if key not in self.counts:
             self.counts[key] = realization_counts(R)
         return self.counts[key]
