@@ -60,7 +60,6 @@ from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from robo.blockworld import symmetry
 from robo.blockworld.families import Family, parse_family
@@ -239,10 +238,12 @@ def top_k_hit_rate(score, utility, k: int) -> float:
 
 def _ranks01(x: np.ndarray) -> np.ndarray:
     """Average ranks scaled to [0, 1] (0.5 for a single world)."""
+    from scipy import stats  # a second to import: only where it is used
     return (stats.rankdata(x) - 1) / (x.size - 1) if x.size > 1 else np.full(x.size, 0.5)
 
 
 def _spearman(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    from scipy import stats  # a second to import: only where it is used
     if x.size < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
         return np.nan, np.nan
     res = stats.spearmanr(x, y)
@@ -558,6 +559,7 @@ def state_count_summary(table: pd.DataFrame, utility: str = "utility") -> pd.Dat
     utility rank among the worlds with the most states (``most_states_rank``,
     1 = best; ties share the better rank) with their best utility.
     """
+    from scipy import stats  # a second to import: only where it is used
     rows = []
     for name, part in table.groupby("family", sort=False):
         u, n = part[utility].to_numpy(float), part.n_states.to_numpy()

@@ -24,7 +24,6 @@ from collections.abc import Mapping
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from robo.beyond.predictors import family_coverage
 from robo.blockworld import symmetry
@@ -131,6 +130,7 @@ def compare_extensions(family: Family, alternative: Extension = SIMILAR, baselin
     share of j where the alternative does worse by more than ``tolerance``,
     and ``worst_pair_change``, the smallest change of V_j.
     """
+    from scipy import stats  # a second to import: only where it is used
     alternative, baseline = as_extension(alternative), as_extension(baseline)
     if alternative.label == baseline.label:
         raise ValueError(f"compare two different rules, got {baseline.label!r} twice")
@@ -167,6 +167,7 @@ def extension_summary(table: pd.DataFrame, baseline: str = "uniform", alternativ
     the alternative does worse, and ``worst_pair_change`` the smallest
     change of one pair.
     """
+    from scipy import stats  # a second to import: only where it is used
     b, a = table[baseline].to_numpy(float), table[alternative].to_numpy(float)
     change = a - b
     best_b, best_a = b >= b.max() - tolerance, a >= a.max() - tolerance

@@ -11,7 +11,6 @@ import numpy as np
 import pandas as pd
 from matplotlib.colors import ListedColormap
 
-from robo.beyond.predictors import score_table
 from robo.blockworld.simulator import (
     DIRECTIONS,
     HEADINGS,
@@ -306,6 +305,7 @@ def predictor_feature(table: pd.DataFrame, feature: str = "n_states", utility: s
 
 def predictor_scores(scores: pd.DataFrame, metric: str = "spearman", ax=None):
     """Horizontal bars of ``metric`` per predictor, one bar per scope (the output of :func:`evaluate_predictors`)."""
+    from robo.beyond.predictors import score_table  # scipy.stats: imported by the pages that plot scores only
     data = score_table(scores, (metric,))[metric]
     order = list(data.index)
     ax = axes(ax, (6, 0.35 * len(order) * max(1, data.shape[1]) / 2 + 1))
