@@ -3,4 +3,5 @@ import sys
 
 from robo.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # not when a worker process (robo reproduce --jobs) imports it again
+    sys.exit(main())

@@ -151,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-p", "--parameter", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
                    help="override a parameter in every chapter that declares it (repeatable)")
     p.add_argument("--no-build", action="store_true", help="execute only; do not build the book")
+    p.add_argument("--jobs", type=_positive, metavar="N", help="chapters executed at once (default: one per core)")
 
     p = sub.add_parser("pdf", help="print the executed book as one PDF, _build/pdf/robo.pdf (after robo reproduce)")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -298,7 +299,7 @@ def cmd_reproduce(args):
         raise UsageError("each parameter may be set once")
     plan(args.only, overrides)  # bad input fails here, before anything runs
     try:
-        status = reproduce(args.only, overrides, build_book=not args.no_build)
+        status = reproduce(args.only, overrides, build_book=not args.no_build, jobs=args.jobs)
     except ChapterFailed as e:
         print(f"robo: {e}", file=sys.stderr)
         raise SystemExit(1) from None

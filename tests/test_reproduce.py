@@ -1,10 +1,11 @@
 """Which chapters `robo reproduce` runs, and with which parameters."""
+import functools
 import json
 
 import pytest
 
 from robo.book.chapters import CHAPTERS
-from robo.book.reproduce import plan
+from robo.book.reproduce import LAST, ChapterFailed, plan, schedule
 
 STEMS = [c.stem for c in CHAPTERS]
 
@@ -53,3 +54,41 @@ def test_bad_input_is_refused_before_anything_runs(root):
         plan(only=["one-block"], overrides={"nope": "1"})
     with pytest.raises(ValueError):
         plan(only=["no-such-chapter"])
+
+
+def ran(stem, params, folder):
+    """A stand-in for a chapter's execution: it records when it started and ended; ``rerun`` fails."""
+    import time
+    from pathlib import Path
+    start = time.monotonic()
+    time.sleep(0.3)
+    (Path(folder) / f"{stem}.json").write_text(json.dumps([start, time.monotonic()]))
+    if stem == "rerun":
+        raise ChapterFailed("chapter rerun failed: RuntimeError: made to fail")
+
+
+def test_chapters_run_side_by_side_after_what_they_read_and_the_timed_one_alone(tmp_path):
+    steps = [(stem, {}) for stem in STEMS]
+    reported = []
+    schedule(steps, functools.partial(ran, folder=str(tmp_path)), lambda stem, e: reported.append((stem, e)), 2)
+    assert sorted(stem for stem, _ in reported) == sorted(STEMS), "every chapter ran and was reported once"
+    assert [stem for stem, e in reported if e is not None] == ["rerun"], "a failure is reported, the others run"
+    when = {stem: json.loads((tmp_path / f"{stem}.json").read_text()) for stem in STEMS}
+    for spec in CHAPTERS:
+        for earlier in spec.after:
+            assert when[spec.stem][0] >= when[earlier][1], f"{spec.stem} started before {earlier} ended"
+    for stem in LAST:
+        assert all(when[stem][0] >= when[s][1] for s in STEMS[:STEMS.index(stem)]), f"{stem} ran before the rest"
+    alone = [c.stem for c in CHAPTERS if c.alone]
+    assert alone, "the performance chapter times itself"
+    def overlap(a, b):
+        return a != b and when[a][0] < when[b][1] and when[b][0] < when[a][1]
+
+    for stem in alone:
+        assert not [s for s in STEMS if overlap(s, stem)], f"{stem} ran beside another chapter"
+    assert [(a, b) for a in STEMS for b in STEMS if overlap(a, b)], "two chapters ran at once"
+
+
+def test_the_chapters_read_by_others_come_before_them():
+    for spec in CHAPTERS:
+        assert all(STEMS.index(s) < STEMS.index(spec.stem) for s in spec.after), spec.stem

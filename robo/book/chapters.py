@@ -186,9 +186,18 @@ EXAMPLE_WORLDS = (
 
 @dataclass(frozen=True)
 class ChapterSpec:
+    """A chapter: its notebook's stem, its title and its parameters.
+
+    ``after`` names the chapters whose cached results it reads, so that ``robo reproduce`` runs it once they
+    have finished (not beside them, computing the same results twice); ``alone`` says that it times
+    itself, so nothing runs beside it.
+    """
+
     stem: str
     title: str
     parameters: tuple[Parameter, ...] = field(default=())
+    after: tuple[str, ...] = ()
+    alone: bool = False
 
     def parameter(self, name: str) -> Parameter:
         for p in self.parameters:
@@ -244,7 +253,7 @@ CHAPTERS = (
     )),
     ChapterSpec("one-block", "One-block environments (Sect. 9.2)", SETTINGS),
     ChapterSpec("two-block", "Two-block environments (Sect. 9.3)", SETTINGS + (SCOPE,)),
-    ChapterSpec("explore", "Explore the worlds of one and two blocks", SETTINGS),
+    ChapterSpec("explore", "Explore the worlds of one and two blocks", SETTINGS, after=("one-block", "two-block")),
     ChapterSpec("three-block", "Three-block environments (beyond the paper)", SETTINGS + (
         Parameter("family", "random:3:500:0", _family,
                   "the family: a sample of three-block worlds by default, three-block for all 41,664"),
@@ -300,8 +309,9 @@ CHAPTERS = (
     )),
     ChapterSpec("performance", "Performance", (
         Parameter("live", True, _boolean, "time the two-block experiment while the page is built"),
-    )),
-    ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (GAMMA, SCOPE) + BLOCKS_RUNS),
+    ), alone=True),
+    ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (GAMMA, SCOPE) + BLOCKS_RUNS,
+                after=("how-many-blocks", "two-block")),
     ChapterSpec("scorecard", "Scorecard: every published number beside ours", (
         Parameter("close", 0.01, _positive_fraction, "relative difference still called close"),
     )),

@@ -9,6 +9,7 @@ and the build page read the other chapters' results, so they run last, every tim
 from __future__ import annotations
 
 import ast
+import functools
 import importlib.metadata
 import os
 import re
@@ -165,12 +166,14 @@ def build() -> int:
     return subprocess.run([str(exe), "build", str(paths.root()), "-W", "-n", "--keep-going"]).returncode
 
 
-def reproduce(only=None, overrides=None, build_book: bool = True) -> int:
+def reproduce(only=None, overrides=None, build_book: bool = True, jobs: int | None = None) -> int:
     """Run the plan with a progress bar, then build the book. Returns an exit status.
 
-    A failing chapter does not stop the others: every chapter runs, the failures are reported
-    (``_build/reports``), and :class:`ChapterFailed` names every chapter that failed. The book is built
-    only when every chapter succeeded.
+    ``jobs`` chapters execute at once (default: one per core), each in its own process; a chapter starts
+    once the chapters it reads (:attr:`robo.book.chapters.ChapterSpec.after`) have finished, and one that
+    times itself (``alone``) runs with no other. A failing chapter does not stop the others: every chapter
+    runs, the failures are reported (``_build/reports``), and :class:`ChapterFailed` names every chapter
+    that failed. The book is built only when every chapter succeeded.
     """
     from tqdm import tqdm
     steps = plan(only, overrides)
@@ -183,16 +186,67 @@ def reproduce(only=None, overrides=None, build_book: bool = True) -> int:
     shutil.rmtree(paths.scratch(), ignore_errors=True)  # what a killed run left behind
     commit, versions = _git_commit(), _versions()
     failed = []
-    bar = tqdm(steps, desc="chapters", unit="chapter")
-    for stem, params in bar:
-        bar.set_postfix_str(stem)
-        try:
-            execute(stem, params, commit, versions)
-        except ChapterFailed as e:
+    bar = tqdm(total=len(steps), desc="chapters", unit="chapter")
+
+    def done(stem: str, error: ChapterFailed | None) -> None:
+        if error is not None:
             failed.append(stem)
-            tqdm.write(f"robo: {e}", file=sys.stderr)
+            tqdm.write(f"robo: {error}", file=sys.stderr)
+        bar.update()
+
+    schedule(steps, functools.partial(execute, commit=commit, versions=versions), done, jobs or os.cpu_count() or 1)
     bar.close()
     if failed:
-        raise ChapterFailed(f"{len(failed)} of {len(steps)} chapters failed: {', '.join(failed)}; "
+        order = [stem for stem, _ in steps]
+        names = ", ".join(sorted(failed, key=order.index))
+        raise ChapterFailed(f"{len(failed)} of {len(steps)} chapters failed: {names}; "
                             f"their executed notebooks and tracebacks are in {paths.reports()}")
     return build() if build_book else 0
+
+
+def schedule(steps: list[tuple[str, dict]], run, done, jobs: int) -> None:
+    """``run(stem, params)`` for every step, ``jobs`` at a time in worker processes (in this one when ``jobs``
+    is 1), in order as far as :func:`waits_for` allows; ``done(stem, error)`` as each finishes, where ``error``
+    is the :class:`ChapterFailed` it raised or None."""
+    if jobs == 1:
+        for stem, params in steps:
+            try:
+                run(stem, params)
+                done(stem, None)
+            except ChapterFailed as e:
+                done(stem, e)
+        return
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    pending, running, finished = list(steps), {}, set()
+    stems = [stem for stem, _ in steps]
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        while pending or running:
+            for stem, params in list(pending):
+                if len(running) >= jobs:
+                    break
+                if waits_for(stem, stems, finished, running):
+                    continue
+                running[pool.submit(run, stem, params)] = stem
+                pending.remove((stem, params))
+                if chapter_spec(stem).alone:
+                    break
+            ready, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in ready:
+                stem = running.pop(future)
+                finished.add(stem)
+                error = future.exception()
+                if error is not None and not isinstance(error, ChapterFailed):
+                    raise error
+                done(stem, error)
+
+
+def waits_for(stem: str, stems: list[str], finished: set, running: dict) -> bool:
+    """Whether ``stem`` must wait: for a chapter it reads (``after``, or every earlier step for the pages of
+    :data:`LAST`) that has not finished, or because it or a running chapter must run alone."""
+    spec = chapter_spec(stem)
+    earlier = stems[:stems.index(stem)]
+    reads = earlier if stem in LAST else [s for s in spec.after if s in earlier]
+    if any(s not in finished for s in reads):
+        return True
+    return bool(running) and (spec.alone or any(chapter_spec(s).alone for s in running.values()))
