@@ -1,3 +1,4 @@
+import functools
 import os
 import shutil
 import subprocess
@@ -54,11 +55,23 @@ def book_sources(root: Path) -> Path:
 GROUPS = {"small_book": "small_book", "two_block_ranking": "two-block"}
 
 
+@functools.cache
+def _requested_in(path: Path) -> str:
+    """The source of a test module, where a fixture may be asked for by name (``request.getfixturevalue``)."""
+    return path.read_text()
+
+
+def uses(item, fixture: str) -> bool:
+    """Whether a test uses ``fixture``: as an argument, or through ``request.getfixturevalue`` in its module."""
+    return (fixture in getattr(item, "fixturenames", ())
+            or f'getfixturevalue("{fixture}")' in _requested_in(Path(str(item.fspath))))
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(items):
     for item in items:
         for fixture, group in GROUPS.items():
-            if fixture in getattr(item, "fixturenames", ()):
+            if uses(item, fixture):
                 item.add_marker(pytest.mark.xdist_group(group))
 
 

@@ -12,7 +12,6 @@ import pytest
 from robo.book.pdf import CHROMIUM_ARGS, serve
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-pytestmark = pytest.mark.xdist_group("small_book")  # with the other tests of the small book: it is built once
 
 ARGS = list(CHROMIUM_ARGS)
 
