@@ -1,7 +1,8 @@
 """``python -m benchmarks [--quick] [--only NAME,...]``: run the benchmarks, print and save their tables.
 
-Names: two-block, two-block-symmetry, value-iteration, evaluation, scaling, roofline, kernel-scaling, memory
-(default: all, in that order); ``--only roofline,kernel-scaling`` runs the kernels' part alone.
+Names: two-block, two-block-symmetry, value-iteration, evaluation, scaling, roofline, kernel-scaling, memory,
+end-to-end, project (default: all, in that order); ``--only roofline,kernel-scaling`` runs the kernels' part alone,
+``--only end-to-end,project`` what a reader waits for.
 Tables go to ``benchmarks/results/<name>.csv`` with ``machine.json`` beside them, and
 the scaling plot to ``scaling.png`` and ``scaling.svg``.
 """
@@ -14,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from . import suite
+from . import end_to_end, suite
 from .harness import RESULTS, machine_info, save_table, show, write_atomic
 
 BENCHMARKS = {
@@ -33,6 +34,9 @@ BENCHMARKS = {
                        suite.kernel_scaling_table),
     "memory": ("memory", "peak memory (RSS) of the two-block CLI and of the three-block building blocks",
                suite.memory_table),
+    "end-to-end": ("end_to_end", "the commands of the goals, end to end, and the two-block ranking stage by stage",
+                   end_to_end.end_to_end_table),
+    "project": ("project", "the book and the tests from a fresh clone", end_to_end.project_table),
 }
 
 

@@ -79,8 +79,15 @@ def flops_of(method: str, stats: dict, n_states: np.ndarray, K: int) -> float:
     return K * float(np.sum(2 / 3 * n ** 3 + 2 * n ** 2))
 
 
-def roofline_table(sets, repeats: dict, size: int) -> pd.DataFrame:
-    """``sets``: ``(label, policies, realizations)``; ``repeats[label]`` runs of each timed method."""
+LOOP = "plain loop of numpy.linalg.solve, one pair at a time"
+
+
+def roofline_table(sets, repeats: dict, size: int, loop=None) -> pd.DataFrame:
+    """``sets``: ``(label, policies, realizations)``; ``repeats[label]`` runs of each timed method.
+
+    ``loop(policies, realizations)``, if given, times the plain per-pair loop on a sample of the pairs:
+    ``(wall, cpu, pairs timed)``, scaled here to the whole set (``speedup_vs_loop``).
+    """
     rows = machine_limits(size)
     batch.cross_utilities(sets[0][1][:2], sets[0][2].subset([0]), method="compiled")  # load the compiled code
     for label, policies, R in sets:
@@ -103,6 +110,13 @@ def roofline_table(sets, repeats: dict, size: int) -> pd.DataFrame:
             row["max_difference_vs_low_rank"] = float(np.abs(U - results["low-rank"]).max())
             row["systems_solved"] = stats["systems solved"]
             row["mean_deviations_per_world"] = stats["deviations"] / W
+        if loop is not None:
+            wall, cpu, timed = loop(policies, R)
+            scale = K * W / timed
+            rows.append({"kind": "loop", "pairs_set": label, "method": LOOP, "workers": 1, "pairs": K * W,
+                         "flops": flops_of("dense", stats, R.n_states, K), "wall_s": wall * scale,
+                         "cpu_s": cpu * scale, "repeats": 1,
+                         "note": "" if timed == K * W else f"extrapolated from {timed:,} random pairs"})
     table = pd.DataFrame(rows)
     table["pairs"] = table["pairs"].astype("Int64")  # exact in the CSV, whatever the float format
     table["flops_per_pair"] = table.flops / table.pairs
@@ -112,6 +126,9 @@ def roofline_table(sets, repeats: dict, size: int) -> pd.DataFrame:
     low = table[table.method == "low-rank"].set_index("pairs_set")
     table["speedup_vs_low_rank"] = table.pairs_set.map(low.wall_s) / table.wall_s
     table["cpu_speedup_vs_low_rank"] = table.pairs_set.map(low.cpu_s) / table.cpu_s
+    if loop is not None:
+        plain = table[table.method == LOOP].set_index("pairs_set")
+        table["speedup_vs_loop"] = table.pairs_set.map(plain.wall_s) / table.wall_s
     gemm = table.gflops_cpu.iloc[0]
     table["fraction_of_gemm"] = table.gflops_cpu / gemm
     return table

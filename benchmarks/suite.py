@@ -342,7 +342,20 @@ def roofline_table(cfg: Config, shared: dict) -> pd.DataFrame:
     sets = _kernel_sets(cfg, shared)
     shared["kernel-sets"] = sets
     repeats = {sets[0][0]: cfg.pick(3, 1), sets[1][0]: cfg.pick(3, 1), sets[2][0]: 1}
-    return roofline.roofline_table(sets, repeats, cfg.pick(2000, 500))
+
+    def loop(policies, R):  # the loop of benchmark 4, on a random sample of the pairs, on one BLAS thread
+        rng = np.random.default_rng(11)
+        K, W = policies.shape[0], len(R)
+        n = min(cfg.loop_pairs, K * W)
+        pairs = np.stack([rng.integers(0, K, n), rng.integers(0, W, n)], 1)
+        models = _dense_models(R.subset(np.unique(pairs[:, 1])))
+        at = {w: i for i, w in enumerate(np.unique(pairs[:, 1]))}
+        local = np.stack([pairs[:, 0], [at[w] for w in pairs[:, 1]]], 1)
+        with threadpool_limits(1):
+            wall, cpu, _ = roofline.clock(lambda: pair_loop(policies, models, local))
+        return wall, cpu, n
+
+    return roofline.roofline_table(sets, repeats, cfg.pick(2000, 500), loop)
 
 
 def kernel_scaling_table(cfg: Config, shared: dict) -> pd.DataFrame:

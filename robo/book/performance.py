@@ -19,7 +19,7 @@ from robo import paths
 from robo.book.scorecard import join_and
 
 TABLES = ("two_block", "two_block_symmetry", "value_iteration", "evaluation", "scaling", "roofline", "kernel_scaling",
-          "memory")
+          "memory", "end_to_end", "project")
 STAGES = ("build", "solve", "cross-evaluation")
 
 
@@ -222,7 +222,8 @@ GOALS = (
 )
 
 
-def _amount(value: float, unit: str) -> str:
+def amount(value: float, unit: str) -> str:
+    """A measured value with its unit, as the goal tables print it."""
     return f"{value:.1f}×" if unit == "×" else f"{value:,.0f} MB" if unit == "MB" else f"{value:,.1f} {unit}"
 
 
@@ -234,8 +235,8 @@ def target_table(numbers: dict, machine: dict, targets=GOALS) -> pd.DataFrame:
     check (best world 126 states, same ranking as the baseline) comes from
     ``machine["check-symmetry"]``.
     """
-    rows = [{"target": t.target.format(**numbers), "goal": f"{'≤' if t.at_most else '≥'} {_amount(t.limit, t.unit)}",
-             "measured": _amount(numbers[t.measured], t.unit), "met": "yes" if t.met(numbers[t.measured]) else "no"}
+    rows = [{"target": t.target.format(**numbers), "goal": f"{'≤' if t.at_most else '≥'} {amount(t.limit, t.unit)}",
+             "measured": amount(numbers[t.measured], t.unit), "met": "yes" if t.met(numbers[t.measured]) else "no"}
             for t in targets]
     check = machine.get("check-symmetry", {})
     same = check.get("best_n_states") == 126 and check.get("same_ranking") is True

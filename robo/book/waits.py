@@ -1,0 +1,160 @@
+"""What a reader waits for, against its goals, and what bounds each wait, from the benchmarks' measurements.
+
+The end-to-end benchmarks (``python -m benchmarks --only end-to-end,project``) time the CLI commands, the
+two-block ranking stage by stage, the book and the tests from a fresh clone; the roofline benchmark the
+kernels; the full three-block run has its own record (:func:`robo.paper.three_block.three_block_record`).
+:func:`wait_numbers` picks the numbers out of them and :func:`wait_table` sets each against its goal,
+with the measurement that bounds it.
+"""
+from __future__ import annotations
+
+import collections
+
+import numpy as np
+import pandas as pd
+
+from robo.book.performance import Goal, amount
+
+COMMANDS = {"rank_s": "robo rank --family two-block --json",
+            "nosym_s": "robo rank --family two-block --no-symmetry --json",
+            "gen_two_s": "robo generalize 0,3 3,5 --family two-block --json",
+            "gen_three_s": "robo generalize 1,1 2,5 6,3 --family three-block --json"}
+STAGES = {"imports_s": "imports", "train_s": "plan, observe and train", "first_s": "cross-evaluation, first call",
+          "warm_s": "cross-evaluation again"}
+WAITS = (
+    Goal("cross-evaluation of the {big_pairs_text} two-block pairs: the compiled kernel against the low-rank one, "
+         "same run", "vs_lowrank", 5.0, False, "×"),
+    Goal("the same against the per-pair `numpy.linalg.solve` loop, same run", "vs_loop", 150.0, False, "×"),
+    Goal(f"`{COMMANDS['nosym_s']}`, end to end", "nosym_s", 10.0, True, "s"),
+    Goal(f"`{COMMANDS['rank_s']}`, end to end", "rank_s", 2.0, True, "s"),
+    Goal(f"`{COMMANDS['gen_two_s']}`, end to end", "gen_two_s", 2.0, True, "s"),
+    Goal(f"`{COMMANDS['gen_three_s']}`, end to end", "gen_three_s", 10.0, True, "s"),
+    Goal("the full three-block run (all 41,664 worlds), {three_cores} cores", "three_s", 600.0, True, "s"),
+    Goal("the book from a fresh clone: every chapter, then the build", "book_s", 300.0, True, "s"),
+    Goal("the tests (`make test`'s pytest) from a fresh clone", "tests_s", 150.0, True, "s"),
+    Goal("peak memory of any of these", "peak_mb", 2048.0, True, "MB"),
+)
+
+
+def _starting(table: pd.DataFrame, column: str, start: str) -> pd.Series:
+    rows = table[table[column].astype(str).str.startswith(start)]
+    if rows.empty:
+        raise ValueError(f"no row whose {column} starts with {start!r}")
+    return rows.iloc[0]
+
+
+def wait_numbers(tables: dict, record: dict, three_block_pairs: int) -> dict:
+    """The numbers of :data:`WAITS` and of their bounds, from the benchmark tables (``end_to_end``,
+    ``project``, ``roofline``), the full three-block run's ``record`` and its number of pairs.
+
+    A table not measured yet (or from an older run, without the column) leaves its numbers out.
+    """
+    out = {"three_s": float(record["wall_seconds"]), "three_cores": int(record["cpus"]),
+           "three_load": float(np.mean(record["load_average_start"][:1] + record["load_average_end"][:1])),
+           "three_pairs": int(three_block_pairs), "three_peak_mb": float(record["peak_tree_rss_mb"])}
+    for part in (_commands, _kernels, _project):
+        try:
+            out.update(part(tables))
+        except (KeyError, AttributeError, ValueError):
+            pass
+    out["peak_mb"] = max(out.get("commands_peak_mb", 0.0), out["three_peak_mb"])
+    return out
+
+
+def _commands(tables: dict) -> dict:
+    e2e = tables["end_to_end"]
+    out = {key: float(_starting(e2e, "what", what).seconds) for key, what in COMMANDS.items()}
+    out.update({key: float(_starting(e2e[e2e.kind == "stage"], "what", what).seconds) for key, what in STAGES.items()})
+    out["commands_peak_mb"] = float(e2e.peak_rss_mb.max())
+    return out
+
+
+def _kernels(tables: dict) -> dict:
+    roof = tables["roofline"]
+    kernels = roof[roof.kind != "machine"]
+    big = kernels[kernels.pairs == kernels.pairs.max()]
+    compiled = _starting(big, "method", "compiled")
+    out = {"big_pairs": int(compiled.pairs), "big_pairs_text": f"{int(compiled.pairs):,}",
+           "vs_lowrank": float(compiled.speedup_vs_low_rank),
+           "compiled_rate": float(compiled.pairs_per_s),
+           "compiled_cpu_us": float(compiled.cpu_s / compiled.pairs * 1e6)}
+    if "speedup_vs_loop" in big:  # roofline runs before the loop was added to them have none
+        out.update(vs_loop=float(compiled.speedup_vs_loop),
+                   loop_us=float(_starting(big, "method", "plain loop").wall_s / compiled.pairs * 1e6))
+    return out
+
+
+def _project(tables: dict) -> dict:
+    project = tables["project"]
+    runs = project[project.kind == "run"].set_index("name")
+    chapters = project[project.kind == "chapter"]
+    longest = chapters.loc[chapters.seconds.idxmax()]
+    return {"book_s": float(runs.seconds["book"]), "tests_s": float(runs.seconds["tests"]),
+            "small_book_s": float(runs.seconds["small book"]), "chapters_s": float(chapters.seconds.sum()),
+            "longest": str(longest["name"]), "longest_s": float(longest.seconds),
+            "project_commit": str(runs.commit.iloc[0])}
+
+
+def bounds(numbers: dict) -> dict:
+    """What bounds each wait of :data:`WAITS`, by its key, from the measurements in ``numbers``."""
+    n = numbers
+    startup = f"the imports of a fresh process alone take {n['imports_s']:.1f} s"
+    alone = n["three_pairs"] * n["compiled_cpu_us"] / 1e6 / n["three_cores"]
+    return {
+        "vs_lowrank": f"{n['compiled_rate']:,.0f} pairs a second against the low-rank kernel's, on 2 threads",
+        "vs_loop": f"the loop solves each pair's n×n system ({n['loop_us']:,.0f} µs a pair); the kernel shares "
+                   f"each world's reference solve among its pairs ({n['compiled_cpu_us']:.1f} CPU-µs a pair)",
+        "nosym_s": f"the {n['big_pairs']:,} pairs at the compiled kernel's {n['compiled_rate']:,.0f} a second take "
+                   f"{n['big_pairs'] / n['compiled_rate']:.1f} s alone",
+        "rank_s": f"{startup}; planning, observing and training {n['train_s']:.1f} s; the cross-evaluation "
+                  f"{n['first_s']:.1f} s on its first call (the compiled kernel loaded from numba's cache) and "
+                  f"{n['warm_s']:.1f} s on the next",
+        "gen_two_s": startup,
+        "gen_three_s": startup,
+        "three_s": f"its {n['three_pairs']:,} pairs at the compiled kernel's {n['compiled_cpu_us']:.1f} CPU-µs a "
+                   f"pair take {alone:.0f} s on {n['three_cores']} idle cores; the run shared the machine "
+                   f"(load {n['three_load']:.1f})",
+        "book_s": f"its chapters took {n['chapters_s']:.0f} s in all, run side by side; the longest, "
+                  f"{n['longest']}, {n['longest_s']:.0f} s",
+        "tests_s": f"the small book the tests build takes {n['small_book_s']:.0f} s on its own, and the tests "
+                   f"that read it (its PDF, the browser) wait for it on one worker",
+        "peak_mb": "the three-block run's process tree",
+    }
+
+
+def wait_table(numbers: dict, goals=WAITS) -> pd.DataFrame:
+    """Each goal against its measurement: ``goal``, ``limit``, ``measured``, ``met`` and ``bounded by``
+    (the measurement that bounds it, for the goals missed). A goal not measured says so."""
+    why = bounds(collections.defaultdict(lambda: np.nan, numbers))
+    rows = []
+    for g in goals:
+        value = numbers.get(g.measured)
+        met = value is not None and g.met(value)
+        rows.append({"goal": g.target.format_map(collections.defaultdict(lambda: "?", numbers)),
+                     "limit": f"{'≤' if g.at_most else '≥'} {amount(g.limit, g.unit)}",
+                     "measured": "not measured" if value is None else amount(value, g.unit),
+                     "met": "yes" if met else "no", "bounded by": "" if met or value is None else why[g.measured]})
+    return pd.DataFrame(rows)
+
+
+def sentence(table: pd.DataFrame, numbers: dict, machine: dict) -> str:
+    """How the waits of :func:`wait_table` were measured, and how many goals they meet."""
+    run = machine.get("runs", {}).get("project")
+    met = f"{int((table.met == 'yes').sum())} of {len(table)} goals are met"
+    if run is None or "project_commit" not in numbers:
+        return (f"The book and the tests from a fresh clone have not been measured on this machine yet "
+                f"(`python -m benchmarks --only end-to-end,project`); {met}.")
+    return (f"They were measured by `python -m benchmarks --only roofline,end-to-end,project` at commit "
+            f"`{numbers['project_commit']}` on {run['cpu_count']} cores ({run['cpu']}, load average "
+            f"{run['load_average_start'][0]:.1f} at the start), and the full three-block run by "
+            f"`python -m benchmarks.three_block_run`: {met}. Where a goal is missed, the last column gives the "
+            f"measurement that bounds it.")
+
+
+def three_block_pairs() -> int:
+    """The (policy, world) pairs the full three-block run evaluates: trained policies × rotation classes."""
+    from robo.blockworld.families import parse_family
+    from robo.engine import batch
+    family = parse_family("three-block")
+    p = batch.plan(family.worlds, family.closed_under_symmetry)
+    return int(p.trained.size * p.evaluated.size)
