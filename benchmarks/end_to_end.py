@@ -73,7 +73,8 @@ def _timed(args: list[str], cwd: Path, env: dict) -> tuple[float, subprocess.Com
 
 def project_table(cfg, shared: dict) -> pd.DataFrame:
     """From a fresh clone of HEAD: ``robo reproduce`` (the book), the small book the tests build, and the tests;
-    wall seconds and the load before and after (``kind`` ``run``), then each chapter of the book (``chapter``)."""
+    wall seconds and the load before and after (``kind`` ``run``), each chapter of the book (``chapter``) and
+    the tests' slowest steps (``test``)."""
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         clone = Path(tmp) / "robo"
@@ -97,7 +98,7 @@ def project_table(cfg, shared: dict) -> pd.DataFrame:
             env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(root / ".cache"), "PYTHONPATH": str(clone)}
             command = ([sys.executable, "-m", "robo.cli", *args] if args else
                        [sys.executable, "-m", "pytest", "-n", "auto", "--dist", "loadgroup", "-q", "-p",
-                        "no:cacheprovider"])
+                        "no:cacheprovider", "--durations=12"])
             load = os.getloadavg()[0]
             seconds, done = _timed(command, root, env)
             if done.returncode != 0:
@@ -105,6 +106,12 @@ def project_table(cfg, shared: dict) -> pd.DataFrame:
             rows.append({"kind": "run", "name": name, "what": what, "seconds": seconds, "goal_s": limit,
                          "commit": commit, "load_average_start": load, "load_average_end": os.getloadavg()[0],
                          "summary": done.stdout.strip().splitlines()[-1] if done.stdout.strip() else ""})
+            if name == "tests":  # the slowest steps, as pytest --durations lists them
+                for line in done.stdout.splitlines():
+                    parts = line.split(maxsplit=2)
+                    if len(parts) == 3 and parts[0].endswith("s") and parts[1] in ("setup", "call", "teardown"):
+                        rows.append({"kind": "test", "name": parts[2], "what": f"{parts[1]} of {parts[2]}",
+                                     "seconds": float(parts[0][:-1]), "commit": commit})
             chapters = root / "book" / "tables" / "build" / "chapters.csv"
             if name == "book" and chapters.exists():
                 for row in pd.read_csv(chapters).itertuples():

@@ -89,7 +89,9 @@ def _project(tables: dict) -> dict:
     runs = project[project.kind == "run"].set_index("name")
     chapters = project[project.kind == "chapter"]
     longest = chapters.loc[chapters.seconds.idxmax()]
-    return {"book_s": float(runs.seconds["book"]), "tests_s": float(runs.seconds["tests"]),
+    tests = project[project.kind == "test"].sort_values("seconds", ascending=False)
+    slowest = "; ".join(f"{row.what} {row.seconds:.0f} s" for row in tests.head(3).itertuples())
+    return {"slowest_tests": slowest, "book_s": float(runs.seconds["book"]), "tests_s": float(runs.seconds["tests"]),
             "small_book_s": float(runs.seconds["small book"]), "chapters_s": float(chapters.seconds.sum()),
             "longest": str(longest["name"]), "longest_s": float(longest.seconds),
             "project_commit": str(runs.commit.iloc[0])}
@@ -117,7 +119,8 @@ def bounds(numbers: dict) -> dict:
         "book_s": f"its chapters took {n['chapters_s']:.0f} s in all, run side by side; the longest, "
                   f"{n['longest']}, {n['longest_s']:.0f} s",
         "tests_s": f"the small book the tests build takes {n['small_book_s']:.0f} s on its own, and the tests "
-                   f"that read it (its PDF, the browser) wait for it on one worker",
+                   f"that read it (its PDF, the browser) wait for it on one worker; the slowest steps: "
+                   f"{n['slowest_tests']}",
         "peak_mb": "the three-block run's process tree",
     }
 
