@@ -87,6 +87,9 @@ def test_chapters_run_side_by_side_after_what_they_read_and_the_timed_one_alone(
     for stem in alone:
         assert not [s for s in STEMS if overlap(s, stem)], f"{stem} ran beside another chapter"
     assert [(a, b) for a in STEMS for b in STEMS if overlap(a, b)], "two chapters ran at once"
+    read = {s for spec in CHAPTERS for s in spec.after}
+    first = sorted(STEMS, key=lambda s: when[s][0])[:2]
+    assert set(first) <= read, f"the chapters others read start first, not {first}"
 
 
 def test_the_chapters_read_by_others_come_before_them():

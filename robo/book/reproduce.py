@@ -206,8 +206,8 @@ def reproduce(only=None, overrides=None, build_book: bool = True, jobs: int | No
 
 def schedule(steps: list[tuple[str, dict]], run, done, jobs: int) -> None:
     """``run(stem, params)`` for every step, ``jobs`` at a time in worker processes (in this one when ``jobs``
-    is 1), in order as far as :func:`waits_for` allows; ``done(stem, error)`` as each finishes, where ``error``
-    is the :class:`ChapterFailed` it raised or None."""
+    is 1), in order as far as :func:`waits_for` allows, the chapters that others read first;
+    ``done(stem, error)`` as each finishes, where ``error`` is the :class:`ChapterFailed` it raised or None."""
     if jobs == 1:
         for stem, params in steps:
             try:
@@ -218,8 +218,10 @@ def schedule(steps: list[tuple[str, dict]], run, done, jobs: int) -> None:
         return
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    pending, running, finished = list(steps), {}, set()
     stems = [stem for stem, _ in steps]
+    readers = {stem: sum(stem in chapter_spec(s).after for s in stems) for stem in stems}
+    # the chapters others wait for first (they lie on the longest path), then in order
+    pending, running, finished = sorted(steps, key=lambda step: -readers[step[0]]), {}, set()
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         while pending or running:
             for stem, params in list(pending):
