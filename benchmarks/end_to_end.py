@@ -3,7 +3,7 @@
 ``end-to-end``: the CLI commands of the performance goals, each in a fresh process (start included) with its
 peak RSS, and the two-block ranking stage by stage in a fresh interpreter: the imports, planning, observing
 and training, and the cross-evaluation twice (the first call also loads the compiled kernel from numba's
-cache), so that what bounds the command is measured, not guessed.
+cache), with the symmetry and without, so that what bounds the commands is measured, not guessed.
 
 ``project``: from a fresh clone of the current commit, with this environment's packages: every chapter
 executed and the book built (``robo reproduce``, what ``make book`` runs), then the tests as ``make test``
@@ -36,7 +36,7 @@ t = [time.perf_counter()]
 from robo.blockworld.families import parse_family
 from robo.paper import experiments
 t.append(time.perf_counter())
-trained = experiments.trained_family(parse_family("{family}"))
+trained = experiments.trained_family(parse_family("{family}"), use_symmetry={symmetry})
 t.append(time.perf_counter())
 trained.utilities()
 t.append(time.perf_counter())
@@ -57,11 +57,12 @@ def end_to_end_table(cfg, shared: dict) -> pd.DataFrame:
         seconds = sorted(r.seconds for r in runs)[len(runs) // 2]
         rows.append({"what": "robo " + " ".join(args), "kind": "command", "seconds": seconds,
                      "repeats": len(runs), "peak_rss_mb": max(r.peak_rss_mb for r in runs), "goal_s": limit})
-    family = cfg.family
-    run = run_python(STAGES.replace("{family}", family))
-    for name, seconds in zip(STAGE_NAMES, json.loads(run.stdout)):
-        rows.append({"what": f"{name}: {family} ranking, in one fresh interpreter", "kind": "stage",
-                     "seconds": seconds, "repeats": 1, "peak_rss_mb": run.peak_rss_mb})
+    for symmetry in (True, False):
+        run = run_python(STAGES.replace("{family}", cfg.family).replace("{symmetry}", str(symmetry)))
+        ranking = f"{cfg.family} ranking" + ("" if symmetry else " without the symmetry")
+        for name, seconds in zip(STAGE_NAMES, json.loads(run.stdout)):
+            rows.append({"what": f"{name}: {ranking}, in one fresh interpreter", "kind": "stage",
+                         "seconds": seconds, "repeats": 1, "peak_rss_mb": run.peak_rss_mb})
     return pd.DataFrame(rows)
 
 
@@ -105,7 +106,7 @@ def project_table(cfg, shared: dict) -> pd.DataFrame:
                 raise RuntimeError(f"{what} failed: {(done.stdout + done.stderr).strip()[-800:]}")
             rows.append({"kind": "run", "name": name, "what": what, "seconds": seconds, "goal_s": limit,
                          "commit": commit, "load_average_start": load, "load_average_end": os.getloadavg()[0],
-                         "summary": done.stdout.strip().splitlines()[-1] if done.stdout.strip() else ""})
+                         "summary": done.stdout.strip().splitlines()[-1] if name == "tests" else ""})
             if name == "tests":  # the slowest steps, as pytest --durations lists them
                 for line in done.stdout.splitlines():
                     parts = line.split(maxsplit=2)

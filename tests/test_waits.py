@@ -21,7 +21,7 @@ def test_a_goal_met_or_missed_follows_its_measurement_and_a_missed_one_names_wha
         assert row.met == met and row.measured == f"{rank_s:,.1f} s"
         assert (row["bounded by"] == "") == (met == "yes")
         if met == "no":
-            assert "the imports of a fresh process alone take 0.5 s" in row["bounded by"]
+            assert "the imports take 0.5 s" in row["bounded by"]
     three = table[table.goal.str.startswith("the full three-block run")].iloc[0]
     assert three.met == "no" and "1,000 pairs" in three["bounded by"] and "load 2.0" in three["bounded by"]
 

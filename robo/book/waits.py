@@ -64,7 +64,12 @@ def wait_numbers(tables: dict, record: dict, three_block_pairs: int) -> dict:
 def _commands(tables: dict) -> dict:
     e2e = tables["end_to_end"]
     out = {key: float(_starting(e2e, "what", what).seconds) for key, what in COMMANDS.items()}
-    out.update({key: float(_starting(e2e[e2e.kind == "stage"], "what", what).seconds) for key, what in STAGES.items()})
+    stages = e2e[e2e.kind == "stage"]
+    plain = stages[~stages.what.str.contains("without the symmetry")]
+    out.update({key: float(_starting(plain, "what", what).seconds) for key, what in STAGES.items()})
+    nosym = stages[stages.what.str.contains("without the symmetry")]
+    if len(nosym):
+        out.update({f"nosym_{key}": float(_starting(nosym, "what", what).seconds) for key, what in STAGES.items()})
     out["commands_peak_mb"] = float(e2e.peak_rss_mb.max())
     return out
 
@@ -107,10 +112,8 @@ def bounds(numbers: dict) -> dict:
         "vs_loop": f"the loop solves each pair's n×n system ({n['loop_us']:,.0f} µs a pair); the kernel shares "
                    f"each world's reference solve among its pairs ({n['compiled_cpu_us']:.1f} CPU-µs a pair)",
         "nosym_s": f"the {n['big_pairs']:,} pairs at the compiled kernel's {n['compiled_rate']:,.0f} a second take "
-                   f"{n['big_pairs'] / n['compiled_rate']:.1f} s alone",
-        "rank_s": f"{startup}; planning, observing and training {n['train_s']:.1f} s; the cross-evaluation "
-                  f"{n['first_s']:.1f} s on its first call (the compiled kernel loaded from numba's cache) and "
-                  f"{n['warm_s']:.1f} s on the next",
+                   f"{n['big_pairs'] / n['compiled_rate']:.1f} s alone; " + _stages(n, "nosym_"),
+        "rank_s": _stages(n, ""),
         "gen_two_s": startup,
         "gen_three_s": startup,
         "three_s": f"its {n['three_pairs']:,} pairs at the compiled kernel's {n['compiled_cpu_us']:.1f} CPU-µs a "
@@ -123,6 +126,15 @@ def bounds(numbers: dict) -> dict:
                    f"{n['slowest_tests']}",
         "peak_mb": "the three-block run's process tree",
     }
+
+
+def _stages(n: dict, prefix: str) -> str:
+    """The ranking's stages in one fresh interpreter, from ``numbers`` (``prefix`` ``nosym_``: without the symmetry)."""
+    if f"{prefix}imports_s" not in n or np.isnan(n[f"{prefix}imports_s"]):
+        return "its stages were not measured"
+    return (f"in a fresh interpreter the imports take {n[prefix + 'imports_s']:.1f} s; planning, observing and "
+            f"training {n[prefix + 'train_s']:.1f} s; the cross-evaluation {n[prefix + 'first_s']:.1f} s on its "
+            f"first call (the compiled kernel loaded from numba's cache) and {n[prefix + 'warm_s']:.1f} s on the next")
 
 
 def wait_table(numbers: dict, goals=WAITS) -> pd.DataFrame:
