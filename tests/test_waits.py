@@ -31,3 +31,13 @@ def test_a_wait_not_measured_says_so_and_is_not_met():
     assert len(unmeasured) == len(waits.WAITS) - 2, "all but the three-block run and the peak memory"
     assert (unmeasured.met == "no").all() and (unmeasured["bounded by"] == "").all()
     assert table[table.goal.str.startswith("peak memory")].iloc[0].measured == "1,000 MB"
+
+
+def test_the_sentence_names_the_runs_commits_or_says_they_are_missing():
+    numbers = waits.wait_numbers({}, RECORD, 1000)
+    table = waits.wait_table(numbers)
+    assert "have not been measured" in waits.sentence(table, numbers, {})
+    run = {"commit": "abcdef0123", "cpu_count": 2, "cpu": "a CPU", "load_average_start": [0.5, 0, 0]}
+    machine = {"runs": {name: dict(run) for name in waits.RUNS}}
+    text = waits.sentence(table, {**numbers, "project_commit": "abcdef0"}, machine)
+    assert "at commit `abcdef0` on 2 cores (a CPU" in text and f"{(table.met == 'yes').sum()} of 10" in text

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from robo.book.performance import Goal, amount
+from robo.book.scorecard import join_and
 
 COMMANDS = {"rank_s": "robo rank --family two-block --json",
             "nosym_s": "robo rank --family two-block --no-symmetry --json",
@@ -152,16 +153,23 @@ def wait_table(numbers: dict, goals=WAITS) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+RUNS = ("roofline", "end-to-end", "project")  # the benchmark runs of the table, in machine.json
+
+
 def sentence(table: pd.DataFrame, numbers: dict, machine: dict) -> str:
-    """How the waits of :func:`wait_table` were measured, and how many goals they meet."""
-    run = machine.get("runs", {}).get("project")
+    """How the waits of :func:`wait_table` were measured (the runs' commits, machine and load), and how many
+    goals they meet."""
+    runs = [machine.get("runs", {}).get(name) for name in RUNS]
     met = f"{int((table.met == 'yes').sum())} of {len(table)} goals are met"
-    if run is None or "project_commit" not in numbers:
+    if any(run is None for run in runs) or "project_commit" not in numbers:
         return (f"The book and the tests from a fresh clone have not been measured on this machine yet "
                 f"(`python -m benchmarks --only end-to-end,project`); {met}.")
-    return (f"They were measured by `python -m benchmarks --only roofline,end-to-end,project` at commit "
-            f"`{numbers['project_commit']}` on {run['cpu_count']} cores ({run['cpu']}, load average "
-            f"{run['load_average_start'][0]:.1f} at the start), and the full three-block run by "
+    distinct = sorted({f"`{run['commit'][:7]}`" for run in runs})
+    commits = ("commits " if len(distinct) > 1 else "commit ") + join_and(distinct)
+    loads = sorted(run["load_average_start"][0] for run in runs)
+    return (f"They were measured by `python -m benchmarks --only {','.join(RUNS)}` at {commits} on "
+            f"{runs[0]['cpu_count']} cores ({runs[0]['cpu']}, load average {loads[0]:.1f} to "
+            f"{loads[-1]:.1f} at the start of each run), and the full three-block run by "
             f"`python -m benchmarks.three_block_run`: {met}. Where a goal is missed, the last column gives the "
             f"measurement that bounds it.")
 
