@@ -16,7 +16,7 @@ from robo.paper.experiments import DEFAULT_OPTIONS, DEFAULT_REWARD, best_over, b
 
 COMMAND = "robo rank --family three-block --json"
 ABOUT = ("The full three-block experiment, `robo rank --family three-block --json` (all 41,664 worlds, with the "
-         "symmetry), run once on this project's machine while other jobs shared it (see `load_average_start` and "
+         "symmetry), run once on this project's machine (how busy it was: `load_average_start` and "
          "`load_average_end`, the 1, 5 and 15 minute load averages); summarized from its output by "
          "`python -m benchmarks.three_block_run`; `settings` are the chapter parameters it ran with (the CLI's "
          "defaults), `cpus` the machine's cores, `cpu` their model, the peaks sampled every half second.")
