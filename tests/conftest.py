@@ -75,6 +75,15 @@ def pytest_collection_modifyitems(items):
                 item.add_marker(pytest.mark.xdist_group(group))
 
 
+@pytest.fixture(autouse=True)
+def close_figures():
+    """Each test's pyplot figures are closed after it (pyplot keeps them, and warns past 20)."""
+    yield
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None:
+        plt.close("all")
+
+
 @pytest.fixture(scope="session")
 def two_block_ranking():
     """Sect. 9.3's ranking under the default readings."""
