@@ -95,3 +95,11 @@ def test_chapters_run_side_by_side_after_what_they_read_and_the_timed_one_alone(
 def test_the_chapters_read_by_others_come_before_them():
     for spec in CHAPTERS:
         assert all(STEMS.index(s) < STEMS.index(spec.stem) for s in spec.after), spec.stem
+
+
+@pytest.mark.parametrize("jobs", [0, -1, 1.5, True])
+def test_a_bad_number_of_jobs_is_refused_in_one_line(root, jobs):
+    from robo.book.reproduce import reproduce
+    with pytest.raises(ValueError, match=r"^jobs must be a positive integer \(chapters executed at once\), got"):
+        reproduce(jobs=jobs)
+    assert not (root / "book" / "figures").exists()

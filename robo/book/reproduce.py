@@ -176,6 +176,8 @@ def reproduce(only=None, overrides=None, build_book: bool = True, jobs: int | No
     that failed. The book is built only when every chapter succeeded.
     """
     from tqdm import tqdm
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise ValueError(f"jobs must be a positive integer (chapters executed at once), got {jobs!r}")
     steps = plan(only, overrides)
     chosen = {stem for stem, _ in steps}
     missing = [c.stem for c in CHAPTERS if c.stem not in chosen and not (paths.book() / f"{c.stem}.ipynb").exists()]
