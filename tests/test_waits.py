@@ -23,7 +23,7 @@ def test_a_goal_met_or_missed_follows_its_measurement_and_a_missed_one_names_wha
         if met == "no":
             assert "the imports take 0.5 s" in row["bounded by"]
     three = table[table.goal.str.startswith("the full three-block run")].iloc[0]
-    assert three.met == "no" and "1,000 pairs" in three["bounded by"] and "load 2.0" in three["bounded by"]
+    assert three.met == "no" and "1,000 pairs" in three["bounded by"] and "load average was 2.0" in three["bounded by"]
 
 def test_a_wait_not_measured_says_so_and_is_not_met():
     table = waits.wait_table(waits.wait_numbers({}, RECORD, 1000))

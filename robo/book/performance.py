@@ -53,7 +53,8 @@ def median_deviations(family) -> float:
 
 # --- The page's numbers, from the tables -------------------------------------------------------------
 
-def _row(table: pd.DataFrame, column: str, start: str) -> pd.Series:
+def first_row(table: pd.DataFrame, column: str, start: str) -> pd.Series:
+    """The first row of ``table`` whose ``column`` starts with ``start``; ValueError if there is none."""
     rows = table[table[column].astype(str).str.startswith(start)]
     if rows.empty:
         raise ValueError(f"no row whose {column} starts with {start!r}")
@@ -71,19 +72,19 @@ def bench_run(machine: dict) -> dict:
 def two_block_numbers(tables: dict) -> dict:
     """Benchmarks 1 and 2: the two-block CLI with and without symmetry against the baseline, and its peak memory."""
     sym, nosym, memory = tables["two_block_symmetry"], tables["two_block"], tables["memory"]
-    cli, cli_nosym = _row(sym, "stage", "robo rank"), _row(nosym, "stage", "robo rank")
+    cli, cli_nosym = first_row(sym, "stage", "robo rank"), first_row(nosym, "stage", "robo rank")
     return {"cli_s": float(cli.robo_s), "cli_repeats": int(cli.robo_repeats), "baseline_s": float(cli.baseline_s),
             "cli_speedup": float(cli.speedup), "nosym_s": float(cli_nosym.robo_s),
             "nosym_baseline_s": float(cli_nosym.baseline_s),
-            "peak_mb": float(_row(memory, "what", "robo rank --family two-block --json").peak_rss_mb)}
+            "peak_mb": float(first_row(memory, "what", "robo rank --family two-block --json").peak_rss_mb)}
 
 
 def value_iteration_numbers(tables: dict) -> dict:
     """Benchmark 3: robo's value iteration against pymdptoolbox, with its stopping rule and at robo's sweeps."""
     vi = tables["value_iteration"]
-    own = _row(vi, "implementation", "robo.engine.batch")
-    theirs = _row(vi, "implementation", "pymdptoolbox ValueIteration, per world (construct")
-    same = _row(vi, "implementation", "pymdptoolbox ValueIteration, per world, run")
+    own = first_row(vi, "implementation", "robo.engine.batch")
+    theirs = first_row(vi, "implementation", "pymdptoolbox ValueIteration, per world (construct")
+    same = first_row(vi, "implementation", "pymdptoolbox ValueIteration, per world, run")
     return {"vi_s": float(own.seconds), "vi_sweeps": float(own.sweeps_median), "pmdp_s": float(theirs.seconds),
             "pmdp_speedup": float(theirs.robo_speedup), "pmdp_sweeps": float(theirs.sweeps_median),
             "pmdp_error": float(theirs.max_error_vs_exact), "pmdp_same_s": float(same.seconds),
@@ -147,8 +148,8 @@ def roofline_numbers(tables: dict) -> dict:
 
     big, small = sizes[-1], sizes[0]
     comp, low, dense = at("compiled", big), at("low-rank", big), at("dense", small)
-    gemm = float(_row(machine, "method", "numpy GEMM").gflops_cpu)
-    solve = float(_row(machine, "method", "numpy.linalg.solve").gflops_cpu)
+    gemm = float(first_row(machine, "method", "numpy GEMM").gflops_cpu)
+    solve = float(first_row(machine, "method", "numpy.linalg.solve").gflops_cpu)
     return {"gemm_gflops": gemm, "big_solve_gflops": solve, "roof_big_pairs": int(big), "roof_small_pairs": int(small),
             "compiled_gflops": float(comp.gflops_cpu), "lowrank_gflops": float(low.gflops_cpu),
             "dense_gflops": float(dense.gflops_cpu), "compiled_flops_per_pair": float(comp.flops_per_pair),

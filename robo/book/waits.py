@@ -13,7 +13,7 @@ import collections
 import numpy as np
 import pandas as pd
 
-from robo.book.performance import Goal, amount
+from robo.book.performance import Goal, amount, first_row
 from robo.book.scorecard import join_and
 
 COMMANDS = {"rank_s": "robo rank --family two-block --json",
@@ -37,13 +37,6 @@ WAITS = (
 )
 
 
-def _starting(table: pd.DataFrame, column: str, start: str) -> pd.Series:
-    rows = table[table[column].astype(str).str.startswith(start)]
-    if rows.empty:
-        raise ValueError(f"no row whose {column} starts with {start!r}")
-    return rows.iloc[0]
-
-
 def wait_numbers(tables: dict, record: dict, three_block_pairs: int) -> dict:
     """The numbers of :data:`WAITS` and of their bounds, from the benchmark tables (``end_to_end``,
     ``project``, ``roofline``), the full three-block run's ``record`` and its number of pairs.
@@ -64,13 +57,13 @@ def wait_numbers(tables: dict, record: dict, three_block_pairs: int) -> dict:
 
 def _commands(tables: dict) -> dict:
     e2e = tables["end_to_end"]
-    out = {key: float(_starting(e2e, "what", what).seconds) for key, what in COMMANDS.items()}
+    out = {key: float(first_row(e2e, "what", what).seconds) for key, what in COMMANDS.items()}
     stages = e2e[e2e.kind == "stage"]
     plain = stages[~stages.what.str.contains("without the symmetry")]
-    out.update({key: float(_starting(plain, "what", what).seconds) for key, what in STAGES.items()})
+    out.update({key: float(first_row(plain, "what", what).seconds) for key, what in STAGES.items()})
     nosym = stages[stages.what.str.contains("without the symmetry")]
     if len(nosym):
-        out.update({f"nosym_{key}": float(_starting(nosym, "what", what).seconds) for key, what in STAGES.items()})
+        out.update({f"nosym_{key}": float(first_row(nosym, "what", what).seconds) for key, what in STAGES.items()})
     out["commands_peak_mb"] = float(e2e.peak_rss_mb.max())
     return out
 
@@ -79,14 +72,14 @@ def _kernels(tables: dict) -> dict:
     roof = tables["roofline"]
     kernels = roof[roof.kind != "machine"]
     big = kernels[kernels.pairs == kernels.pairs.max()]
-    compiled = _starting(big, "method", "compiled")
+    compiled = first_row(big, "method", "compiled")
     out = {"big_pairs": int(compiled.pairs), "big_pairs_text": f"{int(compiled.pairs):,}",
            "vs_lowrank": float(compiled.speedup_vs_low_rank),
            "compiled_rate": float(compiled.pairs_per_s),
            "compiled_cpu_us": float(compiled.cpu_s / compiled.pairs * 1e6)}
     if "speedup_vs_loop" in big:  # roofline runs before the loop was added to them have none
         out.update(vs_loop=float(compiled.speedup_vs_loop),
-                   loop_us=float(_starting(big, "method", "plain loop").wall_s / compiled.pairs * 1e6))
+                   loop_us=float(first_row(big, "method", "plain loop").wall_s / compiled.pairs * 1e6))
     return out
 
 
@@ -118,8 +111,8 @@ def bounds(numbers: dict) -> dict:
         "gen_two_s": startup,
         "gen_three_s": startup,
         "three_s": f"its {n['three_pairs']:,} pairs at the compiled kernel's {n['compiled_cpu_us']:.1f} CPU-µs a "
-                   f"pair take {alone:.0f} s on {n['three_cores']} idle cores; the run shared the machine "
-                   f"(load {n['three_load']:.1f})",
+                   f"pair take {alone:.0f} s on {n['three_cores']} idle cores; the machine's load average was "
+                   f"{n['three_load']:.1f} during the run",
         "book_s": f"its chapters took {n['chapters_s']:.0f} s in all, run side by side; the longest, "
                   f"{n['longest']}, {n['longest_s']:.0f} s",
         "tests_s": f"the small book the tests build takes {n['small_book_s']:.0f} s on its own, and the tests "
