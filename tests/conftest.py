@@ -29,12 +29,13 @@ cells = st.tuples(st.integers(0, SIZE - 1), st.integers(0, SIZE - 1))
 worlds = st.sets(cells, max_size=12).map(lambda s: World(tuple(s)))
 
 REPO = Path(__file__).resolve().parents[1]
-# Small parameters, so that every chapter executes in seconds (`make test`); `make book` uses the defaults.
+# Small parameters, so that every chapter executes in seconds (`make test`); `make book` uses the defaults. With
+# live off, the performance page times nothing, so it runs beside the others.
 SMALL = {"runs": "2", "max_blocks": "3", "worlds_per_count": "3", "scope": "defaults",
          "steps": "3000", "seeds": "2", "rank_seeds": "2", "tie_samples": "50",
          "family": "random:3:30:0", "three_block_sample": "30", "max_train_worlds": "4", "draws": "2",
          "restarts": "0", "resamples": "200", "selection_size": "2", "curve_family": "random:2:40:0",
-         "scheduler": "synchronous"}
+         "scheduler": "synchronous", "live": "False"}
 
 
 def robo_main(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
@@ -83,7 +84,7 @@ def book_sources(root: Path) -> Path:
 
 # Session fixtures too costly to build twice, and the group of the tests that use them: each group runs on one
 # worker (`make test`: pytest-xdist, ``--dist loadgroup``), so each fixture is built once.
-GROUPS = {"two_block_ranking": "two-block"}
+GROUPS = {"two_block_ranking": "two-block", "rerun": "rerun", "at_gamma_0_9": "gamma-0.9"}  # rerun: test_book.py's
 # The small book is built once for the whole run instead (:func:`shared`), and its tests run on every worker: the
 # first test that asks for it is moved to the front, so that it is built while the other workers run the tests that
 # do not need it, which come next; the tests that read it come last.
@@ -183,3 +184,16 @@ def chain(pay_0=1.0, pay_1=2.0):
     R = np.zeros((3, 3, 3))
     R[0, 0, 2], R[0, 1, 2] = pay_0, pay_1
     return make(P, R)
+
+
+@pytest.fixture(scope="session")
+def at_gamma_0_9(small_book, tmp_path_factory):
+    """A copy of the small book run again at gamma 0.9 for one-block and several-environments (the latter with
+    the small book's parameters): the copy and what the run printed."""
+    root = tmp_path_factory.mktemp("gamma") / "copy"
+    shutil.copytree(small_book, root, ignore=shutil.ignore_patterns("_build"), symlinks=True)
+    small = [a for name, value in SMALL.items() for a in ("-p", name, value)
+             if name in {"three_block_sample", "max_train_worlds", "draws", "steps", "restarts", "resamples",
+                         "selection_size", "curve_family"}]
+    return root, reproduce_in(root, "--only", "one-block", "--only", "several-environments", "-p", "gamma", "0.9",
+                              *small, "--no-build")

@@ -173,11 +173,22 @@ def test_the_build_page_lists_every_chapter_with_its_time_cache_parameters_and_c
     assert built["slowest_seconds"] <= built["wall_seconds"] <= built["total_seconds"] + 60, "first start to last end"
 
 
-def test_a_rerun_takes_its_expensive_results_from_the_cache_and_the_build_page_says_so(small_book, tmp_path):
+@pytest.fixture(scope="session")
+def rerun(small_book, tmp_path_factory):
+    """A copy of the small book run again for one-block, whose results lie in the cache, and for a chapter made to
+    fail (rerun): what that run printed, and the copy, with the mtimes of the pages it should write again."""
+    root = copy_of(small_book, tmp_path_factory.mktemp("rerun"))
+    nb = nbformat.read(root / "notebooks" / "rerun.ipynb", as_version=4)
+    nb.cells.insert(3, nbformat.v4.new_code_cell('raise RuntimeError("made to fail")'))
+    nbformat.write(nb, root / "notebooks" / "rerun.ipynb")
+    before = {stem: (root / "book" / f"{stem}.ipynb").stat().st_mtime_ns for stem in ("one-block", "scorecard")}
+    return root, reproduce_in(root, "--only", "rerun", "--only", "one-block", "--no-build"), before
+
+
+def test_a_rerun_takes_its_expensive_results_from_the_cache_and_the_build_page_says_so(rerun):
     import pandas as pd
-    root = copy_of(small_book, tmp_path)
-    done = reproduce_in(root, "--only", "one-block", "--no-build")
-    assert done.returncode == 0, done.stderr[-2000:]
+    root, done, _ = rerun  # another chapter fails in the same run: the others are still made as ever
+    assert "1 of 5 chapters failed: rerun" in done.stderr, done.stderr[-2000:]
     cache = json.loads((root / "book" / "results" / "one-block.json").read_text())["cache"]
     assert cache["misses"] == 0 and cache["hits"] >= 1
     table = pd.read_csv(root / "book" / "tables" / "build" / "chapters.csv").set_index("chapter")
@@ -199,9 +210,8 @@ def test_scorecard_lists_every_published_number(small_book):
     assert list(exact.status) == ["exact"]
 
 
-def test_rerun_with_an_override_recomputes_that_chapter(small_book, tmp_path):
-    root = copy_of(small_book, tmp_path)  # the shared small book keeps its defaults for the tests after this one
-    done = reproduce_in(root, "--only", "one-block", "-p", "gamma", "0.9", "--no-build")
+def test_rerun_with_an_override_recomputes_that_chapter(small_book, at_gamma_0_9):
+    root, done = at_gamma_0_9  # a copy: the shared small book keeps its defaults for the tests after this one
     assert done.returncode == 0, done.stderr[-2000:]
     results = json.loads((root / "book" / "results" / "one-block.json").read_text())
     expected = experiments.rank(parse_family("one-block"), Readings(gamma=0.9))
@@ -272,13 +282,8 @@ def copy_of(book, tmp_path):
     return root
 
 
-def test_a_failing_chapter_leaves_its_report_and_the_others_still_run(small_book, tmp_path):
-    root = copy_of(small_book, tmp_path)
-    nb = nbformat.read(root / "notebooks" / "rerun.ipynb", as_version=4)
-    nb.cells.insert(3, nbformat.v4.new_code_cell('raise RuntimeError("made to fail")'))
-    nbformat.write(nb, root / "notebooks" / "rerun.ipynb")
-    before = {stem: (root / "book" / f"{stem}.ipynb").stat().st_mtime_ns for stem in ("formalism", "scorecard")}
-    done = reproduce_in(root, "--only", "rerun", "--only", "formalism", "--no-build")
+def test_a_failing_chapter_leaves_its_report_and_the_others_still_run(rerun):
+    root, done, before = rerun
     assert done.returncode == 1, done.stderr[-2000:]
     assert "1 of 5 chapters failed: rerun" in done.stderr
     report = nbformat.read(root / "_build" / "reports" / "rerun.ipynb", as_version=4)
@@ -288,7 +293,7 @@ def test_a_failing_chapter_leaves_its_report_and_the_others_still_run(small_book
     assert "RuntimeError: made to fail" in log and "raise RuntimeError" in log
     for stem, mtime in before.items():  # the chapters given with it, and the pages that read every result, ran
         assert (root / "book" / f"{stem}.ipynb").stat().st_mtime_ns > mtime
-    assert not (root / "_build" / "reports" / "formalism.log").exists()
+    assert not (root / "_build" / "reports" / "one-block.log").exists()
 
 
 def written_since(folder, start: float) -> bool:

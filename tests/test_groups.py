@@ -2,6 +2,7 @@
 worker (conftest.GROUPS), and the small book is built once for every worker (conftest.shared)."""
 import multiprocessing
 import os
+import re
 import subprocess
 import sys
 import time
@@ -41,9 +42,9 @@ def test_other(i):
 def test_the_tests_of_a_grouped_fixture_run_on_one_worker(tmp_path):
     from conftest import REPO
     source = (REPO / "tests" / "conftest.py").read_text()
-    assert 'GROUPS = {"two_block_ranking": "two-block"}' in source
-    (tmp_path / "conftest_of_robo.py").write_text(source.replace(
-        'GROUPS = {"two_block_ranking": "two-block"}', 'GROUPS = {"costly": "costly"}'))
+    groups = re.compile(r"^GROUPS = \{[^}]*\}", re.M)
+    assert len(groups.findall(source)) == 1, "conftest.py declares its groups on one line"
+    (tmp_path / "conftest_of_robo.py").write_text(groups.sub('GROUPS = {"costly": "costly"}', source))
     (tmp_path / "conftest.py").write_text(CONFTEST)
     (tmp_path / "test_it.py").write_text(TESTS)
     done = subprocess.run([sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-q", "-p",

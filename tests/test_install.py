@@ -18,6 +18,8 @@ from robo.blockworld.families import parse_family
 from robo.paper import experiments
 
 REPO = Path(__file__).resolve().parents[1]
+# one worker builds the fresh venv, once, for all three tests (pytest-xdist, `--dist loadgroup`)
+pytestmark = pytest.mark.xdist_group("install")
 
 
 @pytest.fixture(scope="module")

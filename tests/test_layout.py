@@ -16,23 +16,50 @@ MODULES = sorted(".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).r
                  for p in PACKAGE.rglob("*.py"))
 BELOW_THE_BOOK = [m for m in MODULES if not m.startswith(("robo.book", "robo.cli", "robo.__main__"))]
 
+# Each module is imported in a child forked from one process that holds the third-party libraries robo uses and
+# no module of robo's: the child starts as a fresh interpreter would, without paying for numpy, pandas and numba
+# again (a second each). Opening a file and reading a path are spied on from the fork on.
 PROBE = """
-import builtins, io, json, sys
-opened = []
-real_open, real_io_open = builtins.open, io.open
-def spy(file, *args, **kwargs):
-    opened.append(str(file))
-    return real_open(file, *args, **kwargs)
-builtins.open = io.open = spy
-import pathlib
-real_read_text, real_read_bytes = pathlib.Path.read_text, pathlib.Path.read_bytes
-pathlib.Path.read_text = lambda self, *a, **k: (opened.append(str(self)), real_read_text(self, *a, **k))[1]
-pathlib.Path.read_bytes = lambda self, *a, **k: (opened.append(str(self)), real_read_bytes(self, *a, **k))[1]
-import importlib
-importlib.import_module(sys.argv[1])
-print(json.dumps({"book": sorted(m for m in sys.modules if m.startswith("robo.book")),
-                  "data": sorted(f for f in opened if "/robo/data/" in f)}))
+import builtins, io, json, os, pathlib, sys, importlib
+import matplotlib, numba, numpy, pandas, scipy.sparse, scipy.stats  # robo's heaviest, loaded once
+assert not [m for m in sys.modules if m == "robo" or m.startswith("robo.")]
+real_open, real_read_text, real_read_bytes = builtins.open, pathlib.Path.read_text, pathlib.Path.read_bytes
+for line in sys.stdin:
+    module = line.strip()
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(read)
+        opened = []
+        def spy(file, *args, **kwargs):
+            opened.append(str(file))
+            return real_open(file, *args, **kwargs)
+        builtins.open = io.open = spy
+        pathlib.Path.read_text = lambda self, *a, **k: (opened.append(str(self)), real_read_text(self, *a, **k))[1]
+        pathlib.Path.read_bytes = lambda self, *a, **k: (opened.append(str(self)), real_read_bytes(self, *a, **k))[1]
+        try:
+            importlib.import_module(module)
+            found = {"book": sorted(m for m in sys.modules if m.startswith("robo.book")),
+                     "data": sorted(f for f in opened if "/robo/data/" in f)}
+        except BaseException as e:
+            found = {"error": f"{type(e).__name__}: {e}"}
+        os.write(write, json.dumps(found).encode())
+        os._exit(0)
+    os.close(write)
+    with os.fdopen(read) as pipe:
+        answer = pipe.read()
+    os.waitpid(pid, 0)
+    print(json.dumps({module: json.loads(answer)}), flush=True)
 """
+
+
+@pytest.fixture(scope="module")
+def imported():
+    """What importing each module below the book loads and reads, by module."""
+    done = subprocess.run([sys.executable, "-c", PROBE], input="\n".join(BELOW_THE_BOOK), capture_output=True,
+                          text=True, env={**os.environ, "PYTHONPATH": str(PACKAGE.parent)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    return {k: v for line in done.stdout.splitlines() for k, v in json.loads(line).items()}
 
 
 def test_the_top_level_holds_only_the_cli_paths_errors_and_the_package():
@@ -43,12 +70,8 @@ def test_the_top_level_holds_only_the_cli_paths_errors_and_the_package():
 
 
 @pytest.mark.parametrize("module", BELOW_THE_BOOK)
-def test_importing_a_module_below_the_book_loads_no_book_glue_and_reads_no_data(module):
-    done = subprocess.run([sys.executable, "-c", PROBE, module], capture_output=True, text=True,
-                          env={**os.environ, "PYTHONPATH": str(PACKAGE.parent)})
-    assert done.returncode == 0, done.stderr[-2000:]
-    found = json.loads(done.stdout.strip().splitlines()[-1])
-    assert found == {"book": [], "data": []}
+def test_importing_a_module_below_the_book_loads_no_book_glue_and_reads_no_data(module, imported):
+    assert imported[module] == {"book": [], "data": []}
 
 
 # The parts of the readings (robo.blockworld.readings.Readings) that used to travel as loose arguments.

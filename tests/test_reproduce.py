@@ -92,6 +92,18 @@ def test_chapters_run_side_by_side_after_what_they_read_and_the_timed_one_alone(
     assert set(first) <= read, f"the chapters others read start first, not {first}"
 
 
+def test_a_chapter_that_times_itself_only_while_a_parameter_is_on_runs_beside_others_with_it_off(tmp_path):
+    from robo.book.chapters import chapter
+    spec = chapter("performance")
+    assert spec.runs_alone({}) and spec.runs_alone({"live": True}) and not spec.runs_alone({"live": False})
+    assert not chapter("one-block").runs_alone({})
+    steps = [("one-block", {}), ("performance", {"live": False}), ("two-block", {})]
+    schedule(steps, functools.partial(ran, folder=str(tmp_path)), lambda stem, e: None, 2)
+    when = {stem: json.loads((tmp_path / f"{stem}.json").read_text()) for stem, _ in steps}
+    assert [s for s in ("one-block", "two-block") if when[s][0] < when["performance"][1]
+            and when["performance"][0] < when[s][1]], "with live off, it ran beside another chapter"
+
+
 def test_the_chapters_read_by_others_come_before_them():
     for spec in CHAPTERS:
         assert all(STEMS.index(s) < STEMS.index(spec.stem) for s in spec.after), spec.stem

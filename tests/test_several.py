@@ -5,7 +5,6 @@ import json
 import gymnasium
 import numpy as np
 import pytest
-from conftest import SMALL, reproduce_in
 from gymnasium.utils.env_checker import check_env
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -136,8 +135,9 @@ def test_gradient_ascent_is_monotone_and_beats_its_start(small, step):
 def test_gradient_ascent_is_reproducible_with_a_seed(small):
     a, b = several.gradient_ascent(small, 2, seed=3), several.gradient_ascent(small, 2, seed=3)
     assert np.array_equal(a.theta, b.theta) and np.array_equal(a.start_utilities, b.start_utilities)
-    c = several.gradient_ascent(small, 2, seed=4)
-    assert not np.array_equal(a.start_utilities[1:], c.start_utilities[1:])
+    c = several.gradient_ascent(small, 2, seed=4)  # other random starts (the ascents may still meet at one optimum)
+    assert all(h[0] != k[0] for h, k in zip(a.histories[1:], c.histories[1:]))
+    assert a.histories[0][0] == c.histories[0][0], "start 0 is the uniform policy, whatever the seed"
 
 
 def test_the_ceiling_bounds_every_method_world_by_world():
@@ -449,14 +449,8 @@ def test_the_chapter_writes_the_one_block_results(small_book):
     assert "one_block_several" not in scorecard and "several-environments" not in scorecard
 
 
-def test_reproduce_with_another_gamma_recomputes_the_results(small_book, tmp_path):
-    import shutil
-    root = tmp_path / "copy"
-    shutil.copytree(small_book, root, ignore=shutil.ignore_patterns("_build"), symlinks=True)
-    small = [a for name, value in SMALL.items() for a in ("-p", name, value)
-             if name in {"three_block_sample", "max_train_worlds", "draws", "steps", "restarts", "resamples",
-                         "selection_size", "curve_family"}]
-    done = reproduce_in(root, "--only", "several-environments", "-p", "gamma", "0.9", *small, "--no-build")
+def test_reproduce_with_another_gamma_recomputes_the_results(at_gamma_0_9):
+    root, done = at_gamma_0_9
     assert done.returncode == 0, done.stderr[-2000:]
     results = json.loads((root / "book" / "results" / "several-environments.json").read_text())
     assert results["parameters"]["gamma"] == 0.9

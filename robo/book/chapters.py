@@ -11,16 +11,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from robo.beyond.several import STEPS
-from robo.beyond.several_experiments import CURVE_METHODS
 from robo.blockworld.families import FAMILY_HELP, parse_family
 from robo.blockworld.readings import BY_NAME, FIELDS, default
 from robo.blockworld.simulator import HEADINGS, N_HEADINGS, SIZE, World, format_cells
 from robo.errors import InputError
 from robo.formalism.mdp import check_gamma
-from robo.paper.interpretations import SCOPES
 from robo.paper.published import SECT_9_1
-from robo.paper.recovered import example_worlds
 
 
 @dataclass(frozen=True)
@@ -64,8 +60,28 @@ def _integer(lo: int, hi: int | None = None):
     return convert
 
 
+# Names allowed that live in modules costly to import (the kernels, pandas): looked up at the first check, so that
+# declaring the chapters, and a page that only reads results, imports none of them.
+def _steps():
+    from robo.beyond.several import STEPS
+    return STEPS
+
+
+def _curve_methods():
+    from robo.beyond.several_experiments import CURVE_METHODS
+    return CURVE_METHODS
+
+
+def _scopes():
+    from robo.paper.interpretations import SCOPES
+    return SCOPES
+
+
 def _choice(allowed):
+    """Values among ``allowed``: a sequence, or a function of no arguments that returns one."""
     def convert(value):
+        if callable(allowed):
+            return _choice(allowed())(value)
         if value not in allowed:
             raise InputError(f"must be one of {', '.join(allowed)}, got {value!r}")
         return value
@@ -88,7 +104,10 @@ def _cells(value):
 
 
 def _names(allowed):
+    """Distinct names among ``allowed`` (as :func:`_choice` takes it), separated by commas."""
     def convert(value):
+        if callable(allowed):
+            return _names(allowed())(value)
         names = value.split(",") if isinstance(value, str) else []
         if not names or any(n not in allowed for n in names) or len(set(names)) != len(names):
             raise InputError(f"must be distinct names of {', '.join(allowed)}, separated by commas, got {value!r}")
@@ -172,7 +191,10 @@ TIE_RULE = _reading("tie_rule")  # for the chapters with a deterministic optimal
 
 
 def _example(name: str):
-    return lambda: format_cells(example_worlds()[name])
+    def default():
+        from robo.paper.recovered import example_worlds
+        return format_cells(example_worlds()[name])
+    return default
 
 
 # The worlds of the lost figures: by default the reconstructions stored in robo/data/recovered.json
@@ -191,20 +213,26 @@ class ChapterSpec:
 
     ``after`` names the chapters whose cached results it reads, so that ``robo reproduce`` runs it once they
     have finished (not beside them, computing the same results twice); ``alone`` says that it times
-    itself, so nothing runs beside it.
+    itself, so nothing runs beside it: always (True), or when the boolean parameter it names is on.
     """
 
     stem: str
     title: str
     parameters: tuple[Parameter, ...] = field(default=())
     after: tuple[str, ...] = ()
-    alone: bool = False
+    alone: bool | str = False
 
     def parameter(self, name: str) -> Parameter:
         for p in self.parameters:
             if p.name == name:
                 return p
         raise KeyError(name)
+
+    def runs_alone(self, params: dict) -> bool:
+        """Whether the chapter runs with no other beside it, when run with ``params`` (the rest at their defaults)."""
+        if isinstance(self.alone, str):
+            return bool(self.parameter(self.alone).check(params.get(self.alone, self.parameter(self.alone).default)))
+        return self.alone
 
     @property
     def defaults(self) -> dict:
@@ -223,7 +251,7 @@ BLOCKS_RUNS = (
     Parameter("runs", 30, _integer(2), "independent runs (seeds)"),
     Parameter("seed", 0, _integer(0), "seed of the first run"),
 )
-SCOPE = Parameter("scope", "all", _choice(SCOPES), "the combinations of the readings scored: all, the defaults with "
+SCOPE = Parameter("scope", "all", _choice(_scopes), "the combinations of the readings scored: all, the defaults with "
                   "each one change from them and the literal reading (neighbours), or the defaults and the literal")
 
 
@@ -284,11 +312,11 @@ CHAPTERS = (
         Parameter("three_block_sample", 200, _integer(1), "random three-block worlds in the sample family"),
         Parameter("seed", 0, _integer(0), "seed of the sample, the gradient's restarts, the draws and the bootstrap"),
         Parameter("restarts", 2, _integer(0), "random starts of gradient ascent besides the uniform policy"),
-        Parameter("step", "natural", _choice(STEPS), "how gradient ascent steps: natural gradient or plain"),
+        Parameter("step", "natural", _choice(_steps), "how gradient ascent steps: natural gradient or plain"),
         Parameter("curve_family", "two-block", _family, f"the family of the train-test curve ({FAMILY_HELP})"),
         Parameter("max_train_worlds", 64, _integer(1), "the largest training set of the curve (m = 1, 2, 4, ...)"),
         Parameter("draws", 5, _integer(2), "independent draws of the training sets per m"),
-        Parameter("curve_methods", "several,best-single,q-learning", _names(CURVE_METHODS),
+        Parameter("curve_methods", "several,best-single,q-learning", _names(_curve_methods),
                   "the methods on the curve, separated by commas"),
         Parameter("steps", 20_000, _integer(1), "environment steps per Q-learner, whatever m"),
         Parameter("resamples", 2000, _integer(1), "bootstrap resamples of each interval"),
@@ -310,7 +338,7 @@ CHAPTERS = (
     )),
     ChapterSpec("performance", "Performance", (
         Parameter("live", True, _boolean, "time the two-block experiment while the page is built"),
-    ), alone=True),
+    ), alone="live"),
     ChapterSpec("interpretations", "Reading the paper: every interpretation scored", (GAMMA, SCOPE) + BLOCKS_RUNS,
                 after=("how-many-blocks", "two-block")),
     ChapterSpec("scorecard", "Scorecard: every published number beside ours", (

@@ -179,9 +179,9 @@ def reproduce(only=None, overrides=None, build_book: bool = True, jobs: int | No
 
     ``jobs`` chapters execute at once (default: one per core), each in its own process; a chapter starts
     once the chapters it reads (:attr:`robo.book.chapters.ChapterSpec.after`) have finished, and one that
-    times itself (``alone``) runs with no other. A failing chapter does not stop the others: every chapter
-    runs, the failures are reported (``_build/reports``), and :class:`ChapterFailed` names every chapter
-    that failed. The book is built only when every chapter succeeded.
+    times itself (:meth:`robo.book.chapters.ChapterSpec.runs_alone`) runs with no other. A failing chapter
+    does not stop the others: every chapter runs, the failures are reported (``_build/reports``), and
+    :class:`ChapterFailed` names every chapter that failed. The book is built only when every chapter succeeded.
     """
     from tqdm import tqdm
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
@@ -241,11 +241,11 @@ def schedule(steps: list[tuple[str, dict]], run, done, jobs: int) -> None:
             for stem, params in list(pending):
                 if len(running) >= jobs:
                     break
-                if waits_for(stem, stems, finished, running):
+                if waits_for(stem, stems, finished, running, dict(steps)):
                     continue
                 running[pool.submit(run, stem, params)] = stem
                 pending.remove((stem, params))
-                if chapter_spec(stem).alone:
+                if chapter_spec(stem).runs_alone(params):
                     break
             ready, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in ready:
@@ -257,12 +257,15 @@ def schedule(steps: list[tuple[str, dict]], run, done, jobs: int) -> None:
                 done(stem, error)
 
 
-def waits_for(stem: str, stems: list[str], finished: set, running: dict) -> bool:
+def waits_for(stem: str, stems: list[str], finished: set, running: dict, params: dict | None = None) -> bool:
     """Whether ``stem`` must wait: for a chapter it reads (``after``, or every earlier step for the pages of
-    :data:`LAST`) that has not finished, or because it or a running chapter must run alone."""
+    :data:`LAST`) that has not finished, or because it or a running chapter must run alone (with its
+    parameters among ``params``, by stem; the defaults where none are given)."""
     spec = chapter_spec(stem)
     earlier = stems[:stems.index(stem)]
     reads = earlier if stem in LAST else [s for s in spec.after if s in earlier]
     if any(s not in finished for s in reads):
         return True
-    return bool(running) and (spec.alone or any(chapter_spec(s).alone for s in running.values()))
+    params = params or {}
+    alone = [chapter_spec(s).runs_alone(params.get(s, {})) for s in (stem, *running.values())]
+    return bool(running) and any(alone)
