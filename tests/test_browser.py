@@ -45,39 +45,58 @@ def test_no_page_loads_anything_from_the_network(html):
         assert not pattern.search((html / page).read_text()), f"{page} loads from the network"
 
 
+AT_ONCE = 4  # pages open at once: each waits on the server and on its scripts as much as it renders
+
+
 def test_every_page_loads_with_its_figures_and_no_console_errors(html, server):
     if not Path(CHROMIUM).exists():
         if os.environ.get("CI"):
             pytest.fail("Chromium is missing: apt-get install chromium")
         pytest.skip("Chromium is not installed here (apt-get install chromium); CI installs it")
-    from playwright.sync_api import sync_playwright
+    import asyncio
+
+    from playwright.async_api import async_playwright
     shots = Path(os.environ["ROBO_SCREENSHOTS"]) if os.environ.get("ROBO_SCREENSHOTS") else None  # on request
     if shots:
         shots.mkdir(parents=True, exist_ok=True)
     listed = pages(html)
     assert "index.html" in listed and "book/one-block.html" in listed
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        for page_name in listed:
-            page = browser.new_page(viewport={"width": 1280, "height": 1600})
+
+    async def check(browser, page_name: str, slots: asyncio.Semaphore) -> list[str]:
+        """What is wrong with one page: nothing when it loads, with its images, and logs no error."""
+        async with slots:
+            page = await browser.new_page(viewport={"width": 1280, "height": 1600})
             problems = []
             note = problems.append
-            page.on("console", lambda m, note=note: note(f"console {m.type}: {m.text}") if m.type == "error" else None)
-            page.on("pageerror", lambda e, note=note: note(f"page error: {e}"))
-            page.on("requestfailed", lambda r, note=note: note(f"failed: {r.url}"))
-            page.on("request", lambda r, note=note: note(f"off-line request: {r.url}")
+            page.on("console", lambda m: note(f"console {m.type}: {m.text}") if m.type == "error" else None)
+            page.on("pageerror", lambda e: note(f"page error: {e}"))
+            page.on("requestfailed", lambda r: note(f"failed: {r.url}"))
+            page.on("request", lambda r: note(f"off-line request: {r.url}")
                     if not r.url.startswith((server, "data:", "blob:")) else None)
-            response = page.goto(f"{server}/{page_name}", wait_until="load")
-            assert response is not None and response.ok, page_name
-            page.wait_for_timeout(300)
-            broken = page.evaluate(
+            response = await page.goto(f"{server}/{page_name}", wait_until="load")
+            if response is None or not response.ok:
+                note(f"status {None if response is None else response.status}")
+            await page.wait_for_timeout(300)
+            broken = await page.evaluate(
                 "[...document.images].filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src)")
-            assert broken == [], f"{page_name}: images that did not load: {broken}"
-            assert problems == [], f"{page_name}: {problems}"
+            if broken:
+                note(f"images that did not load: {broken}")
             if shots:
-                page.screenshot(path=str(shots / (page_name.replace("/", "_") + ".png")))
-            page.close()
-        browser.close()
+                await page.screenshot(path=str(shots / (page_name.replace("/", "_") + ".png")))
+            await page.close()
+            return problems
+
+    async def check_all() -> dict[str, list[str]]:
+        async with async_playwright() as p:
+            browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            slots = asyncio.Semaphore(AT_ONCE)
+            found = await asyncio.gather(*(check(browser, name, slots) for name in listed))
+            await browser.close()
+        return dict(zip(listed, found))
+
+    problems = asyncio.run(check_all())
+    assert len(problems) == len(listed)
+    assert {name: found for name, found in problems.items() if found} == {}
 
 
 def test_math_is_typeset_by_the_local_mathjax(html, server):

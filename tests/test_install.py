@@ -31,15 +31,18 @@ def fresh(tmp_path_factory):
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy(REPO / name, source / name)
     shutil.copytree(REPO / "robo", source / "robo", ignore=shutil.ignore_patterns("__pycache__"))
-    venv = base / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-    done = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", "--no-compile",
-                           str(source)],
-                          capture_output=True, text=True)
+    venv = base / "venv"  # without pip of its own: this venv's pip installs into it (--python)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    done = subprocess.run(pip(venv, "install", "--quiet", "--no-compile", str(source)), capture_output=True,
+                          text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     work = base / "work"  # outside any checkout: the cache goes to work/.cache
     work.mkdir()
     return venv, work
+
+
+def pip(venv, *args) -> list[str]:
+    return [sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), *args]
 
 
 def robo(fresh, *args):
@@ -50,8 +53,7 @@ def robo(fresh, *args):
 
 def test_the_install_holds_what_pyproject_declares_and_no_extra(fresh):
     venv, _ = fresh
-    listed = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "list", "--format", "json"],
-                            capture_output=True, text=True, check=True)
+    listed = subprocess.run(pip(venv, "list", "--format", "json"), capture_output=True, text=True, check=True)
     installed = {p["name"].lower().replace("_", "-") for p in json.loads(listed.stdout)}
     declared = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["dependencies"]
     names = {d.split(">")[0].split("=")[0].split("[")[0].strip().lower() for d in declared}
