@@ -1,6 +1,9 @@
 # The commands of the README: `make test`, `make book`, `make pdf`, `make report`, `make benchmark` and
 # `make mutation`.
 PYTHON ?= python3
+# Bytecode is written, even where the environment says not to (PYTHONDONTWRITEBYTECODE): else every process of the
+# tests and of the book, each chapter's kernel among them, compiles robo (and pytest the test modules) from source.
+unexport PYTHONDONTWRITEBYTECODE
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed

@@ -87,7 +87,7 @@ def book_sources(root: Path) -> Path:
 GROUPS = {"two_block_ranking": "two-block", "rerun": "rerun", "at_gamma_0_9": "gamma-0.9"}  # rerun: test_book.py's
 # The small book is built once for the whole run instead (:func:`shared`), and its tests run on every worker: the
 # first test that asks for it is moved to the front, so that it is built while the other workers run the tests that
-# do not need it, which come next; the tests that read it come last.
+# do not need it, which come next; the tests that read it come last, the long ones (a rerun, a browser) first.
 SHARED = "small_book"
 
 
@@ -112,7 +112,9 @@ def pytest_collection_modifyitems(items):
     readers = [item for item in items if uses(item, SHARED)]
     if readers:
         others = [item for item in items if item not in readers]
-        items[:] = readers[:1] + others + readers[1:]
+        # the long readers first (marked ``long``), so that no worker is left with one while the other waits
+        rest = sorted(readers[1:], key=lambda item: item.get_closest_marker("long") is None)
+        items[:] = readers[:1] + others + rest
 
 
 def shared(tmp_path_factory, name: str, build) -> Path:

@@ -185,6 +185,7 @@ def rerun(small_book, tmp_path_factory):
     return root, reproduce_in(root, "--only", "rerun", "--only", "one-block", "--no-build"), before
 
 
+@pytest.mark.long
 def test_a_rerun_takes_its_expensive_results_from_the_cache_and_the_build_page_says_so(rerun):
     import pandas as pd
     root, done, _ = rerun  # another chapter fails in the same run: the others are still made as ever
@@ -210,6 +211,7 @@ def test_scorecard_lists_every_published_number(small_book):
     assert list(exact.status) == ["exact"]
 
 
+@pytest.mark.long
 def test_rerun_with_an_override_recomputes_that_chapter(small_book, at_gamma_0_9):
     root, done = at_gamma_0_9  # a copy: the shared small book keeps its defaults for the tests after this one
     assert done.returncode == 0, done.stderr[-2000:]
@@ -282,6 +284,7 @@ def copy_of(book, tmp_path):
     return root
 
 
+@pytest.mark.long
 def test_a_failing_chapter_leaves_its_report_and_the_others_still_run(rerun):
     root, done, before = rerun
     assert done.returncode == 1, done.stderr[-2000:]
@@ -306,6 +309,7 @@ def written_since(folder, start: float) -> bool:
     return False
 
 
+@pytest.mark.long
 def test_a_killed_reproduce_leaves_nothing_half_written_and_runs_again(small_book, tmp_path):
     root = copy_of(small_book, tmp_path)
     env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(tmp_path / "fresh-cache")}

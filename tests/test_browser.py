@@ -48,6 +48,7 @@ def test_no_page_loads_anything_from_the_network(html):
 AT_ONCE = 4  # pages open at once: each waits on the server and on its scripts as much as it renders
 
 
+@pytest.mark.long
 def test_every_page_loads_with_its_figures_and_no_console_errors(html, server):
     if not Path(CHROMIUM).exists():
         if os.environ.get("CI"):

@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import robo_main
 from dask.distributed import Client, LocalCluster
 
 from robo.blockworld.families import parse_family
@@ -202,5 +203,5 @@ def test_a_killed_run_resumes_without_losing_or_recomputing_a_chunk(tmp_path):
     assert {name: after[name] for name in before} == before  # finished chunks were not written again
     assert not list(run_dir.glob("**/.*.tmp"))
 
-    uninterrupted = subprocess.run(ROBO + KILLED, capture_output=True, text=True, env=env)  # in process
+    uninterrupted = robo_main(*KILLED, "--scheduler", "synchronous")  # in this process, without a run directory
     assert json.loads(resumed.stdout) == json.loads(uninterrupted.stdout)

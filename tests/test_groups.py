@@ -97,12 +97,16 @@ def test_the_first_test_of_the_small_book_comes_first_and_the_others_last():
     import conftest
 
     class Item:
-        def __init__(self, name, fixtures):
-            self.name, self.fixturenames, self.fspath = name, fixtures, conftest.__file__
+        def __init__(self, name, fixtures, long=False):
+            self.name, self.fixturenames, self.fspath, self.long = name, fixtures, conftest.__file__, long
 
         def add_marker(self, marker):
             pass
 
-    items = [Item("a", ()), Item("b", ("small_book",)), Item("c", ()), Item("d", ("small_book",)), Item("e", ())]
+        def get_closest_marker(self, name):
+            return pytest.mark.long if name == "long" and self.long else None
+
+    items = [Item("a", ()), Item("b", ("small_book",)), Item("c", ()), Item("d", ("small_book",)), Item("e", ()),
+             Item("f", ("small_book",), long=True), Item("g", ("small_book",))]
     conftest.pytest_collection_modifyitems(items)
-    assert [i.name for i in items] == ["b", "a", "c", "e", "d"]
+    assert [i.name for i in items] == ["b", "a", "c", "e", "f", "d", "g"]

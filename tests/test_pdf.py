@@ -19,7 +19,7 @@ from conftest import REPO
 from robo.book import tables
 
 # Both print with Chromium from a jupyter-book build of the same small book: one worker runs them in turn.
-pytestmark = pytest.mark.xdist_group("prints")
+pytestmark = [pytest.mark.xdist_group("prints"), pytest.mark.long]
 
 MIN_PAGES = 20
 

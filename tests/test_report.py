@@ -22,7 +22,7 @@ from robo.book import report
 from robo.paper.published import published
 
 # Both print with Chromium from a jupyter-book build of the same small book: one worker runs them in turn.
-pytestmark = pytest.mark.xdist_group("prints")
+pytestmark = [pytest.mark.xdist_group("prints"), pytest.mark.long]
 
 MIN_PAGES, MAX_PAGES = 4, 8
 SECTIONS = ("1 What the paper claims", "2 How it was reproduced", "3 The scorecard", "4 The recovered figures",

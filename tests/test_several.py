@@ -449,6 +449,7 @@ def test_the_chapter_writes_the_one_block_results(small_book):
     assert "one_block_several" not in scorecard and "several-environments" not in scorecard
 
 
+@pytest.mark.long
 def test_reproduce_with_another_gamma_recomputes_the_results(at_gamma_0_9):
     root, done = at_gamma_0_9
     assert done.returncode == 0, done.stderr[-2000:]
