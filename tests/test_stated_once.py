@@ -22,10 +22,10 @@ def test_the_length_of_make_benchmark_is_stated_once_from_its_record():
 
 def test_the_mutation_record_catches_nine_in_ten_and_lists_each_survivor_once_as_equivalent_or_alive():
     record = json.loads((MUTATION / "results.json").read_text())
-    counts = record["killed"] + record["timeout"] + record["survived"] + record["untested"] + sum(
-        record["other"].values())
+    caught = record["killed"] + record["timeout"] + record["segfault"]
+    counts = caught + record["survived"] + record["untested"] + sum(record["other"].values())
     assert counts == record["total"] == sum(m["total"] for m in record["by_module"].values())
-    assert record["fresh"] and record["caught"] == record["killed"] + record["timeout"]
+    assert record["fresh"] and record["caught"] == caught
     assert record["caught"] >= 0.9 * record["total"]  # untested mutants count as alive
     # equivalents.md: an intro without list items, then the sections Equivalent and (if any remain) Alive
     intro, *parts = re.split(r"^## ", (MUTATION / "equivalents.md").read_text(), flags=re.M)

@@ -33,10 +33,12 @@ EQUIVALENTS = HERE / "equivalents.md"
 # A mutant's status from the exit code of the process that ran its tests. mutmut calls 255 a timeout too, but
 # its workers exit with 255 when running the tests raised (say, a test id pytest cannot find): the mutant was
 # not judged, so here it is "crashed", alive. A mutant stopped for running out of time (SIGXCPU, then SIGKILL
-# a second later) is caught, like a killed one.
+# a second later) is caught, like a killed one; so is one whose tests die of a segfault (SIGSEGV: the mutant made a
+# compiled kernel index outside its arrays, which a test that fails first would also have caught).
 STATUS = {0: "survived", 1: "killed", 3: "killed", 5: "no tests", 33: "no tests", 34: "skipped", 37: "type check",
-          -24: "timeout", 24: "timeout", 152: "timeout", -9: "timeout", 255: "crashed", -1: "crashed"}
-CAUGHT = ("killed", "timeout")
+          -24: "timeout", 24: "timeout", 152: "timeout", -9: "timeout", -11: "segfault", 255: "crashed",
+          -1: "crashed"}
+CAUGHT = ("killed", "timeout", "segfault")
 
 
 def cpu_model() -> str:
@@ -95,7 +97,7 @@ def summary(status: dict[str, str]) -> dict:
         c = Counter(s for n, s in status.items() if module_of(n) == module)
         by_module[module] = {"total": sum(c.values()), "caught": sum(c[x] for x in CAUGHT), **dict(sorted(c.items()))}
     return {"total": len(status), "killed": counts["killed"], "timeout": counts["timeout"],
-            "survived": counts["survived"], "untested": counts["no tests"],
+            "segfault": counts["segfault"], "survived": counts["survived"], "untested": counts["no tests"],
             "other": {k: v for k, v in counts.items() if k not in (*CAUGHT, "survived", "no tests")},
             "caught": caught, "percent_caught": round(100 * caught / max(len(status), 1), 1),
             "by_module": by_module}
