@@ -257,6 +257,11 @@ def test_a_bad_parameter_inside_papermill_fails_with_a_one_line_message(tmp_path
     assert "\n" not in err.value.evalue
 
 
+def test_the_three_block_family_help_counts_the_family():
+    from robo.book.chapters import chapter
+    assert chapter("three-block").parameter("family").help.endswith(f"all {len(parse_family('three-block').worlds):,}")
+
+
 def test_the_tie_rule_defaults_to_the_stored_evidence():
     from robo.book.chapters import chapter
     from robo.paper.recovered import load

@@ -1,8 +1,8 @@
 """What `pip install .` gives works: a fresh venv, no requirements file, and the commands of the README.
 
 The package is copied first (pyproject.toml, README.md, LICENSE and robo/), so that pip's build leaves nothing in
-the checkout. pip fetches the dependencies from its index; about a minute, most of it the installs and the kernel's
-first compilation.
+the checkout. This venv's pip fetches the dependencies from its index into the new one; about half a minute, most
+of it the installs and the compiled kernel's first compilation.
 """
 import json
 import os

@@ -7,6 +7,7 @@ values against these declarations, so a bad value fails at once with one line.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -285,7 +286,8 @@ CHAPTERS = (
     ChapterSpec("explore", "Explore the worlds of one and two blocks", SETTINGS, after=("one-block", "two-block")),
     ChapterSpec("three-block", "Three-block environments (beyond the paper)", SETTINGS + (
         Parameter("family", "random:3:500:0", _family,
-                  "the family: a sample of three-block worlds by default, three-block for all 41,664"),
+                  "the family: a sample of three-block worlds by default, three-block for all "
+                  f"{math.comb(SIZE * SIZE, 3):,}"),
         Parameter("scheduler", "local", _scheduler, "where the chunks run: local, synchronous or tcp://HOST:PORT"),
         Parameter("chunk_worlds", 32, _integer(1), "evaluation worlds per chunk"),
     )),
