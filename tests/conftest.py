@@ -188,12 +188,18 @@ def chain(pay_0=1.0, pay_1=2.0):
     return make(P, R)
 
 
+def copy_of(book: Path, folder: Path) -> Path:
+    """A copy of a built small book's project in ``folder``, its build aside, to run `robo reproduce` in again."""
+    root = folder / "copy"
+    shutil.copytree(book, root, ignore=shutil.ignore_patterns("_build"), symlinks=True)
+    return root
+
+
 @pytest.fixture(scope="session")
 def at_gamma_0_9(small_book, tmp_path_factory):
     """A copy of the small book run again at gamma 0.9 for one-block and several-environments (the latter with
     the small book's parameters): the copy and what the run printed."""
-    root = tmp_path_factory.mktemp("gamma") / "copy"
-    shutil.copytree(small_book, root, ignore=shutil.ignore_patterns("_build"), symlinks=True)
+    root = copy_of(small_book, tmp_path_factory.mktemp("gamma"))
     small = [a for name, value in SMALL.items() for a in ("-p", name, value)
              if name in {"three_block_sample", "max_train_worlds", "draws", "steps", "restarts", "resamples",
                          "selection_size", "curve_family"}]

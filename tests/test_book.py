@@ -11,7 +11,7 @@ import time
 
 import nbformat
 import pytest
-from conftest import REPO, reproduce_in, robo_main
+from conftest import REPO, copy_of, reproduce_in, robo_main
 
 from robo.blockworld.families import parse_family
 from robo.blockworld.readings import Readings
@@ -280,13 +280,6 @@ def test_scorecard_page_links_the_unrounded_csv_and_counts_its_stand_ins(small_b
     assert results["n_not_reproducible"] == (table.status == "not-reproducible").sum()
     # with every lost world reconstructed (B1 adopted), no row rests on a stand-in, and the page says so
     assert results["stand_in"].startswith(f"{len(held)} rows rest on" if len(held) else "No row rests on")
-
-
-def copy_of(book, tmp_path):
-    """A copy of a built small book's project, its build aside, to run `robo reproduce` in again."""
-    root = tmp_path / "copy"
-    shutil.copytree(book, root, ignore=shutil.ignore_patterns("_build"), symlinks=True)
-    return root
 
 
 @pytest.mark.long
