@@ -232,7 +232,8 @@ class ChapterSpec:
     def runs_alone(self, params: dict) -> bool:
         """Whether the chapter runs with no other beside it, when run with ``params`` (the rest at their defaults)."""
         if isinstance(self.alone, str):
-            return bool(self.parameter(self.alone).check(params.get(self.alone, self.parameter(self.alone).default)))
+            switch = self.parameter(self.alone)
+            return bool(switch.check(params.get(switch.name, switch.default)))
         return self.alone
 
     @property

@@ -236,12 +236,13 @@ def schedule(steps: list[tuple[str, dict]], run, done, jobs: int) -> None:
     readers = {stem: sum(stem in chapter_spec(s).after for s in stems) for stem in stems}
     # the chapters others wait for first (they lie on the longest path), then in order
     pending, running, finished = sorted(steps, key=lambda step: -readers[step[0]]), {}, set()
+    params_of = dict(steps)
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         while pending or running:
             for stem, params in list(pending):
                 if len(running) >= jobs:
                     break
-                if waits_for(stem, stems, finished, running, dict(steps)):
+                if waits_for(stem, stems, finished, running, params_of):
                     continue
                 running[pool.submit(run, stem, params)] = stem
                 pending.remove((stem, params))
