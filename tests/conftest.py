@@ -199,9 +199,9 @@ def copy_of(book: Path, folder: Path) -> Path:
 def at_gamma_0_9(small_book, tmp_path_factory):
     """A copy of the small book run again at gamma 0.9 for one-block and several-environments (the latter with
     the small book's parameters): the copy and what the run printed."""
+    from robo.book.chapters import chapter
     root = copy_of(small_book, tmp_path_factory.mktemp("gamma"))
-    small = [a for name, value in SMALL.items() for a in ("-p", name, value)
-             if name in {"three_block_sample", "max_train_worlds", "draws", "steps", "restarts", "resamples",
-                         "selection_size", "curve_family"}]
+    declared = {p.name for p in chapter("several-environments").parameters}
+    small = [a for name, value in SMALL.items() if name in declared for a in ("-p", name, value)]
     return root, reproduce_in(root, "--only", "one-block", "--only", "several-environments", "-p", "gamma", "0.9",
                               *small, "--no-build")
