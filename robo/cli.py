@@ -166,6 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a parameter in every chapter that declares it (repeatable)")
     p.add_argument("--no-build", action="store_true", help="execute only; do not build the book")
     p.add_argument("--jobs", type=_positive, metavar="N", help="chapters executed at once (default: one per core)")
+    p.add_argument("--fresh-kernels", action="store_true",
+                   help="start each chapter's kernel anew, not forked from one that has imported the chapters' modules")
 
     p = sub.add_parser("pdf", help="print the executed book as one PDF, _build/pdf/robo.pdf (after robo reproduce)")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -316,7 +318,8 @@ def cmd_reproduce(args) -> NoReturn:
         raise UsageError("each parameter may be set once")
     plan(args.only, overrides)  # bad input fails here, before anything runs
     try:
-        status = reproduce(args.only, overrides, build_book=not args.no_build, jobs=args.jobs)
+        status = reproduce(args.only, overrides, build_book=not args.no_build, jobs=args.jobs,
+                           fresh_kernels=args.fresh_kernels)
     except ChapterFailed as e:
         print(f"robo: {e}", file=sys.stderr)
         raise SystemExit(1) from None

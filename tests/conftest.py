@@ -84,7 +84,8 @@ def book_sources(root: Path) -> Path:
 
 # Session fixtures too costly to build twice, and the group of the tests that use them: each group runs on one
 # worker (`make test`: pytest-xdist, ``--dist loadgroup``), so each fixture is built once.
-GROUPS = {"two_block_ranking": "two-block", "rerun": "rerun", "at_gamma_0_9": "gamma-0.9"}  # rerun: test_book.py's
+# (rerun is test_book.py's, imported test_layout.py's: a module's fixture, built once per worker that runs its tests)
+GROUPS = {"two_block_ranking": "two-block", "rerun": "rerun", "at_gamma_0_9": "gamma-0.9", "imported": "layout"}
 # The small book is built once for the whole run instead (:func:`shared`), and its tests run on every worker: the
 # first test that asks for it is moved to the front, so that it is built while the other workers run the tests that
 # do not need it, which come next; the tests that read it come last, the long ones (a rerun, a browser) first.

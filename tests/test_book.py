@@ -1,5 +1,6 @@
 """The chapters: parameters cells, papermill execution, results files, overrides, errors and the build."""
 import ast
+import contextlib
 import json
 import os
 import re
@@ -8,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import nbformat
 import pytest
@@ -73,11 +75,36 @@ def test_reproduce_writes_the_parameters_cell_of_each_chapter_it_runs_and_no_oth
         paths.results(spec.stem).write_text("{}")
     ran = []
     monkeypatch.setattr(reproduce, "schedule", lambda steps, run, done, jobs: ran.extend(s for s, _ in steps))
-    assert reproduce.reproduce(only=["formalism"], build_book=False) == 0
+    assert reproduce.reproduce(only=["formalism"], build_book=False, fresh_kernels=True) == 0
     assert "formalism" in ran and "utility" not in ran
     cells = {stem: parameters_cell_of(nbformat.read(tmp_path / "notebooks" / f"{stem}.ipynb", as_version=4)).source
              for stem in ("formalism", "utility")}
     assert cells == {"formalism": cell.source(chapter("formalism")), "utility": "gamma = 0.5"}
+
+
+@pytest.mark.parametrize("fresh", [False, True])
+def test_the_kernels_are_forked_from_one_server_for_the_chapters_run_unless_fresh_ones_are_asked_for(
+        tmp_path, monkeypatch, fresh):
+    from robo import paths
+    from robo.book import kernels, reproduce
+    shutil.copytree(REPO / "notebooks", tmp_path / "notebooks")
+    monkeypatch.setenv("ROBO_ROOT", str(tmp_path))
+    for spec in CHAPTERS:
+        paths.results(spec.stem).parent.mkdir(parents=True, exist_ok=True)
+        paths.results(spec.stem).write_text("{}")
+    servers, given = [], []
+
+    @contextlib.contextmanager
+    def server(notebooks, where):
+        servers.append(([Path(n).stem for n in notebooks], where))
+        yield "the server's address"
+    monkeypatch.setattr(kernels, "server", server)
+    monkeypatch.setattr(reproduce, "schedule", lambda steps, run, done, jobs: given.append(run.keywords))
+    done = robo_main("reproduce", "--only", "formalism", "--no-build", *(["--fresh-kernels"] if fresh else []))
+    assert done.returncode == 0, done.stderr
+    assert given[0]["kernel_server"] == (None if fresh else "the server's address")
+    stems = [stem for stem, _ in reproduce.plan(["formalism"])]
+    assert servers == ([] if fresh else [(stems, paths.scratch())])
 
 
 @pytest.mark.parametrize("spec", CHAPTERS, ids=lambda c: c.stem)

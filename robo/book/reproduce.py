@@ -11,6 +11,7 @@ so they run last, every time.
 from __future__ import annotations
 
 import ast
+import contextlib
 import functools
 import importlib.metadata
 import os
@@ -22,7 +23,7 @@ import tempfile
 from pathlib import Path
 
 from robo import paths
-from robo.book import launch, parameters_cell
+from robo.book import kernels, launch, parameters_cell
 from robo.book.chapters import CHAPTERS
 from robo.book.chapters import chapter as chapter_spec
 from robo.errors import InputError
@@ -113,8 +114,10 @@ def provenance_cell(nb, commit: str, versions: dict):
 
 
 def execute(stem: str, params: dict, commit: str, versions: dict, progress: bool = False,
-            machine: dict | None = None) -> Path:
+            machine: dict | None = None, kernel_server: str | None = None) -> Path:
     """Execute one chapter into ``book/<stem>.ipynb``; raise ChapterFailed with its one-line error.
+
+    With ``kernel_server``, the address of a :func:`robo.book.kernels.server`, its kernel is forked from it.
 
     The chapter runs in a scratch folder outside ``book/`` and its page is moved into place only when it
     succeeds, so a run that is killed leaves no half-written page. When it fails, its executed notebook
@@ -129,11 +132,12 @@ def execute(stem: str, params: dict, commit: str, versions: dict, progress: bool
     paths.scratch().mkdir(parents=True, exist_ok=True)
     for old in (paths.reports() / f"{stem}.ipynb", paths.reports() / f"{stem}.log"):
         old.unlink(missing_ok=True)  # a report is of the last run only
+    forked = {"kernel_manager_class": kernels.manager(kernel_server)} if kernel_server else {}
     with tempfile.TemporaryDirectory(dir=paths.scratch()) as tmp:
         out = Path(tmp) / target.name
         try:
             papermill.execute_notebook(str(source), str(out), parameters=params, cwd=str(paths.book()),
-                                       kernel_name="python3", progress_bar=progress, log_output=False)
+                                       kernel_name="python3", progress_bar=progress, log_output=False, **forked)
         except papermill.PapermillExecutionError as e:
             _report(stem, out, e)
             raise ChapterFailed(f"chapter {stem} failed: {e.ename}: {e.evalue}".splitlines()[0]) from None
@@ -174,8 +178,12 @@ def build() -> int:
     return subprocess.run([str(exe), "build", str(paths.root()), "-W", "-n", "--keep-going"]).returncode
 
 
-def reproduce(only=None, overrides=None, build_book: bool = True, jobs: int | None = None) -> int:
+def reproduce(only=None, overrides=None, build_book: bool = True, jobs: int | None = None,
+              fresh_kernels: bool = False) -> int:
     """Run the plan with a progress bar, then build the book. Returns an exit status.
+
+    Each chapter's kernel is forked from one server that has imported what the chapters import
+    (:mod:`robo.book.kernels`), or, with ``fresh_kernels`` (or where forking is not possible), started anew.
 
     ``jobs`` chapters execute at once (default: one per core), each in its own process; a chapter starts
     once the chapters it reads (:attr:`robo.book.chapters.ChapterSpec.after`) have finished, and one that
@@ -207,8 +215,10 @@ def reproduce(only=None, overrides=None, build_book: bool = True, jobs: int | No
             tqdm.write(f"robo: {error}", file=sys.stderr)
         bar.update()
 
-    run = functools.partial(execute, commit=commit, versions=versions, machine=machine())
-    schedule(steps, run, done, jobs or os.cpu_count() or 1)
+    notebooks = [paths.notebooks() / f"{stem}.ipynb" for stem, _ in steps]
+    with contextlib.nullcontext() if fresh_kernels else kernels.server(notebooks, paths.scratch()) as server:
+        run = functools.partial(execute, commit=commit, versions=versions, machine=machine(), kernel_server=server)
+        schedule(steps, run, done, jobs or os.cpu_count() or 1)
     bar.close()
     if failed:
         order = [stem for stem, _ in steps]

@@ -1,0 +1,261 @@
+"""The chapters' kernels, forked from one server that has imported what the chapters import.
+
+A new Python kernel spends about two seconds of CPU before a chapter's first line runs: it starts Python, then
+imports IPython, the kernel, numpy, pandas, matplotlib and robo. ``robo reproduce`` instead starts one server
+(:func:`serve`) that imports, once, the kernel and every module the chapters import; each chapter's kernel is then
+a process forked from that server, given the command line, the environment and the working folder that Jupyter
+would have given a new one. Each kernel is still a process of its own, started before any chapter ran in it, so no
+chapter sees another's state.
+
+Forking needs ``os.fork`` and Linux's ``os.pidfd_open`` (to wait for a process that is not one's child); without
+them, or with ``robo reproduce --fresh-kernels``, each kernel starts as Jupyter starts it.
+"""
+from __future__ import annotations
+
+import ast
+import contextlib
+import gc
+import importlib
+import json
+import os
+import select
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+INLINE = "module://matplotlib_inline.backend_inline"  # what ipykernel sets, unless MPLBACKEND says otherwise
+
+
+def available() -> bool:
+    """Whether kernels can be forked here."""
+    return hasattr(os, "fork") and hasattr(os, "pidfd_open")
+
+
+def imported_by(notebooks) -> list[str]:
+    """The modules the code cells of ``notebooks`` import at their top level, in order, each once: for
+    ``from a import b``, ``a.b`` too (which may be a name rather than a module)."""
+    import nbformat
+    names = []
+    for path in notebooks:
+        for cell in nbformat.read(path, as_version=4).cells:
+            if cell.cell_type != "code":
+                continue
+            try:
+                tree = ast.parse(cell.source)
+            except SyntaxError:
+                continue
+            for node in tree.body:
+                if isinstance(node, ast.Import):
+                    names += [alias.name for alias in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                    names += [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
+    return list(dict.fromkeys(names))
+
+
+def preload(modules) -> list[str]:
+    """Import each of ``modules`` that imports (a chapter that needs one that does not says so itself)."""
+    loaded = []
+    for name in modules:
+        try:
+            importlib.import_module(name)
+            loaded.append(name)
+        except Exception:  # noqa: BLE001 - a name that is no module, or one that fails: the kernel will tell
+            pass
+    return loaded
+
+
+def serve(listener: socket.socket, notebooks: list[str]) -> int:
+    """The fork server: import the kernel and what ``notebooks`` import, then fork a kernel for each request on
+    ``listener`` (a Unix socket, bound and listening), until the process that started it closes standard input.
+
+    A request is one line of JSON, ``{"argv", "env", "cwd"}``; the reply, the new kernel's process id. Returns
+    the server's exit status; in a forked kernel it does not return (see :func:`_become_kernel`).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops reproduce, which then closes standard input
+    os.environ.setdefault("MPLBACKEND", INLINE)
+    # ipykernel reads JPY_PARENT_PID once, as it is imported: its kernels then end if this server dies
+    os.environ["JPY_PARENT_PID"] = str(os.getpid())
+    preload(["ipykernel.kernelapp", "ipykernel.ipkernel", *imported_by(notebooks)])
+    gc.freeze()  # what is loaded stays shared with the kernels: their collections do not touch (and copy) it
+    signal.signal(signal.SIGCHLD, _reap)
+    while True:
+        ready, _, _ = select.select([listener, sys.stdin], [], [])
+        if sys.stdin in ready:  # closed: whoever started the server has ended
+            return 0
+        conn, _ = listener.accept()
+        request = json.loads(conn.makefile("r").readline())
+        started_r, started_w = os.pipe()
+        pid = os.fork()
+        if pid == 0:
+            for fd in (listener, conn):
+                fd.close()
+            os.close(started_r)
+            _become_kernel(request, started_w)
+        os.close(started_w)
+        os.read(started_r, 1)  # the kernel has its own session: a signal to its group now reaches it alone
+        os.close(started_r)
+        conn.sendall(f"{pid}\n".encode())
+        conn.close()
+
+
+def _reap(*_) -> None:
+    """Wait for every kernel that has ended: waited for, its CPU time counts as this server's children's."""
+    with contextlib.suppress(ChildProcessError):
+        while os.waitpid(-1, os.WNOHANG)[0]:
+            pass
+
+
+def _become_kernel(request: dict, started: int) -> None:
+    """In a forked child: become the kernel that ``request``'s command line starts, then exit."""
+    try:
+        signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a new interpreter: KeyboardInterrupt
+        os.setsid()  # as Jupyter starts a kernel, in a session of its own
+        os.write(started, b"1")
+        os.close(started)
+        devnull = os.open(os.devnull, os.O_RDONLY)
+        os.dup2(devnull, 0)
+        os.close(devnull)
+        os.chdir(request["cwd"])
+        env = {**request["env"], "JPY_PARENT_PID": str(os.getppid())}
+        argv = request["argv"]
+        if argv[:3] != [sys.executable, "-m", "ipykernel_launcher"]:
+            os.execve(argv[0], argv, env)  # another kernel: started as Jupyter would have
+        os.environ.clear()
+        os.environ.update(env)
+        if "numpy" in sys.modules:  # numpy's global generator is seeded once, on import: each kernel gets its own
+            sys.modules["numpy"].random.seed()
+        import runpy
+        sys.argv = ["ipykernel_launcher", *argv[3:]]
+        sys.path[0] = os.getcwd()  # as `python -m` starts
+    except BaseException:
+        import traceback
+        traceback.print_exc()
+        os._exit(1)
+    code = 0
+    try:
+        runpy.run_module("ipykernel_launcher", run_name="__main__", alter_sys=True)
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 0 if e.code is None else 1
+    sys.exit(code)  # the interpreter ends as a kernel's does: its exit handlers run
+
+
+class Forked:
+    """What a kernel provisioner asks of a :class:`subprocess.Popen`, for a kernel forked by the server.
+
+    The kernel is the server's child, not this process's: its end is seen through a pidfd, and its exit status,
+    which only the server could read, is given as 0.
+    """
+    stdin = stdout = stderr = None
+
+    def __init__(self, pid: int):
+        self.pid, self.returncode = pid, None
+        try:
+            self._fd = os.pidfd_open(pid)
+        except ProcessLookupError:  # already ended
+            self._fd, self.returncode = None, 0
+
+    def _ended(self, timeout: float | None) -> bool:
+        if self.returncode is None and select.select([self._fd], [], [], timeout)[0]:
+            os.close(self._fd)
+            self.returncode = 0
+        return self.returncode is not None
+
+    def poll(self):
+        return self.returncode if self._ended(0) else None
+
+    def wait(self, timeout: float | None = None):
+        if not self._ended(timeout):
+            raise subprocess.TimeoutExpired(["kernel"], timeout)
+        return self.returncode
+
+    def send_signal(self, signum: int) -> None:
+        if self.poll() is None:
+            os.kill(self.pid, signum)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+    def terminate(self) -> None:
+        self.send_signal(signal.SIGTERM)
+
+
+def fork(address: str, argv: list[str], env: dict, cwd: str) -> int:
+    """Ask the server at ``address`` for a kernel; its process id."""
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as conn:
+        conn.connect(address)
+        conn.sendall((json.dumps({"argv": argv, "env": env, "cwd": cwd}) + "\n").encode())
+        reply = conn.makefile("r").readline()
+    if not reply.strip().isdigit():
+        raise RuntimeError("the kernels' fork server ended before it forked a kernel")
+    return int(reply)
+
+
+def manager(address: str):
+    """A Jupyter kernel manager class whose kernels the server at ``address`` forks."""
+    import uuid
+
+    from jupyter_client import AsyncKernelManager
+    from jupyter_client.provisioning import LocalProvisioner
+
+    class ForkedProvisioner(LocalProvisioner):
+        async def launch_kernel(self, cmd, **kwargs):
+            cwd = str(kwargs.get("cwd") or os.getcwd())
+            pid = fork(address, [os.path.expanduser(s) for s in cmd], dict(kwargs.get("env") or os.environ), cwd)
+            self.process, self.pid, self.pgid, self.cwd = Forked(pid), pid, pid, cwd
+            return self.connection_info
+
+    class ForkedKernelManager(AsyncKernelManager):
+        async def _async_pre_start_kernel(self, **kw):
+            if self.provisioner is None:
+                self.kernel_id = self.kernel_id or kw.pop("kernel_id", None) or str(uuid.uuid4())
+                self.provisioner = ForkedProvisioner(kernel_id=self.kernel_id, kernel_spec=self.kernel_spec,
+                                                     parent=self)
+            return await super()._async_pre_start_kernel(**kw)
+
+    return ForkedKernelManager
+
+
+@contextlib.contextmanager
+def server(notebooks, where: Path | None = None):
+    """A fork server for kernels that run ``notebooks``, for the time of the ``with`` block: its address, or
+    None where kernels cannot be forked. It ends with the block, or when this process ends.
+
+    Its socket lies in a new folder (only this user may enter it) in ``where``, or in the system's temporary
+    folder where the path would be too long for a socket (107 bytes). The socket listens before the server
+    starts, so a kernel may be asked for at once: the request waits while the server imports.
+    """
+    if not available():
+        yield None
+        return
+    short = where is not None and len(os.fsencode(Path(where).resolve() / "kernels-12345678" / "socket")) < 100
+    if short:
+        Path(where).mkdir(parents=True, exist_ok=True)
+    folder = tempfile.mkdtemp(prefix="kernels-", dir=where if short else None)
+    address = str(Path(folder) / "socket")
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    listener.bind(address)
+    listener.listen(64)
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "robo.book.kernels", str(listener.fileno()),
+                                 *map(str, notebooks)], stdin=subprocess.PIPE, pass_fds=[listener.fileno()])
+    finally:
+        listener.close()
+    try:
+        yield address
+    finally:
+        proc.stdin.close()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(serve(socket.socket(fileno=int(sys.argv[1])), sys.argv[2:]))

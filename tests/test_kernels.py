@@ -1,0 +1,90 @@
+"""The chapters' kernels forked from one server (robo.book.kernels) behave as kernels started anew."""
+import os
+import signal
+import subprocess
+import sys
+
+import nbformat
+import pytest
+
+from robo.book import kernels
+
+pytestmark = pytest.mark.skipif(not kernels.available(), reason="kernels are forked only where os.pidfd_open is")
+
+CELLS = [
+    "import os, sys\nprint(os.getcwd())\nprint(os.environ.get('ROBO_KERNEL_TEST'))\nprint(sys.path)",
+    "print(type(get_ipython()).__name__, sys.stdin.read())",
+    "import matplotlib.pyplot as plt\nplt.plot([1, 2])\nplt.show()",
+    "import numpy\nprint(numpy.random.random())",
+    "print(os.getpid(), os.getppid(), os.getpgid(0) == os.getpid())",
+]
+
+
+def notebook(path, cells=CELLS):
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell(source) for source in cells]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, path)
+    return path
+
+
+def run(source, out, cwd, **kwargs):
+    import papermill
+    papermill.execute_notebook(str(source), str(out), cwd=str(cwd), kernel_name="python3", progress_bar=False,
+                               **kwargs)
+    cells = nbformat.read(out, as_version=4).cells
+    return [("".join(o.get("text", "") for o in c.outputs), sorted(k for o in c.outputs for k in o.get("data", {})))
+            for c in cells]
+
+
+def test_imported_by_lists_the_top_level_imports_of_the_code_cells_once(tmp_path):
+    path = notebook(tmp_path / "a.ipynb", ["import numpy as np, json\nfrom robo.book import plots, prose",
+                                           "if False:\n    import tomllib\nimport numpy", "x = ("])
+    assert kernels.imported_by([path]) == ["numpy", "json", "robo.book", "robo.book.plots", "robo.book.prose"]
+    assert kernels.preload(["json", "robo.book.plots", "no_such_module", "robo.book.no_such_name"]) == [
+        "json", "robo.book.plots"]
+
+
+def test_a_forked_kernel_runs_a_notebook_as_a_new_one_does_each_in_a_process_of_its_own(tmp_path, monkeypatch):
+    import papermill
+    source, failing = notebook(tmp_path / "in.ipynb"), notebook(tmp_path / "fails.ipynb", ["import no_such_module"])
+    work = tmp_path / "work"
+    work.mkdir()
+    value = "set after the server started"
+    monkeypatch.setenv("ROBO_KERNEL_TEST", value)
+    fresh = run(source, tmp_path / "fresh.ipynb", work)
+    monkeypatch.delenv("ROBO_KERNEL_TEST")
+    with kernels.server([source]) as address:
+        monkeypatch.setenv("ROBO_KERNEL_TEST", value)
+        manager = kernels.manager(address)
+        first = run(source, tmp_path / "first.ipynb", work, kernel_manager_class=manager)
+        second = run(source, tmp_path / "second.ipynb", work, kernel_manager_class=manager)
+        with pytest.raises(papermill.PapermillExecutionError) as error:
+            run(failing, tmp_path / "failed.ipynb", work, kernel_manager_class=manager)
+        left = kernels.Forked(kernels.fork(address, [sys.executable, "-m", "ipykernel_launcher", "-f",
+                                                     str(tmp_path / "left.json")], dict(os.environ), str(work)))
+        assert left.poll() is None
+    assert first[0] == fresh[0]  # the same working folder, environment and module path
+    assert first[0][0].startswith(f"{work}\n{value}\n[")
+    assert first[1] == fresh[1] == ("ZMQInteractiveShell \n", [])  # standard input is empty, as Jupyter leaves it
+    assert first[2][1] == fresh[2][1] == ["image/png", "text/plain"]  # the inline backend draws the figure
+    assert first[3] != second[3], "each kernel seeds numpy's global generator afresh"
+    pids = [cells[4][0].split() for cells in (first, second)]
+    assert pids[0][0] != pids[1][0] and pids[0][1] == pids[1][1] != str(os.getpid()), "forked from one server"
+    assert pids[0][2] == "True", "in a session of its own, as Jupyter starts a kernel"
+    assert error.value.ename == "ModuleNotFoundError"  # a failing cell fails as in a new kernel
+    assert left.wait(timeout=10) == 0, "a kernel left running ends when its server does"
+    with pytest.raises(OSError):  # nothing listens there any more
+        kernels.fork(address, ["x"], {}, str(tmp_path))
+
+
+def test_forked_stands_for_a_popen_of_another_process():
+    proc = subprocess.Popen(["sleep", "30"])
+    kernel = kernels.Forked(proc.pid)
+    assert kernel.poll() is None
+    with pytest.raises(subprocess.TimeoutExpired):
+        kernel.wait(timeout=0.05)
+    kernel.send_signal(signal.SIGTERM)
+    assert kernel.wait(timeout=10) == 0 and kernel.poll() == 0
+    kernel.kill()  # ended: nothing is sent
+    assert proc.wait() == -signal.SIGTERM
