@@ -1,4 +1,5 @@
-"""What the READMEs and the Makefile say of how long things take, and the mutation record, against the records."""
+"""What the READMEs and the Makefile say of how long things take and how large the families are, and the mutation
+record, against the records."""
 import json
 import re
 from pathlib import Path
@@ -40,3 +41,16 @@ def test_the_mutation_record_catches_nine_in_ten_and_lists_each_survivor_once_as
     assert record["listed_outside_sections"] == []
     baseline = json.loads((MUTATION / "baseline.json").read_text())
     assert baseline["total"] == record["total"] and baseline["caught"] < record["caught"]
+
+
+def test_the_sizes_of_the_families_are_those_the_families_have():
+    from robo.blockworld.families import parse_family
+    from robo.paper import three_block
+    names = ("one-block", "two-block", "three-block")
+    sizes = [len(parse_family(name)) for name in names]
+    found = re.search(r"Families: `one-block` \(([\d,]+) worlds\), `two-block` \(([\d,]+)\), `three-block` "
+                      r"\(([\d,]+)\)", (REPO / "README.md").read_text())
+    assert found, "the README's list of families"
+    assert [int(n.replace(",", "")) for n in found.groups()] == sizes
+    record = json.loads((REPO / "robo" / "data" / "three_block_full_run.json").read_text())
+    assert record["n_worlds"] == sizes[2] and f"all {sizes[2]:,} worlds" in three_block.ABOUT == record["about"]
