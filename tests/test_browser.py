@@ -45,7 +45,9 @@ def test_no_page_loads_anything_from_the_network(html):
         assert not pattern.search((html / page).read_text()), f"{page} loads from the network"
 
 
-AT_ONCE = 4  # pages open at once: each waits on the server and on its scripts as much as it renders
+# Pages open at once: each waits on the server and on its scripts as much as it renders. They share one browser
+# context, as a reader's tabs share a cache: the theme's scripts and MathJax are fetched and compiled once.
+AT_ONCE = 4
 
 
 @pytest.mark.long
@@ -66,7 +68,7 @@ def test_every_page_loads_with_its_figures_and_no_console_errors(html, server):
     async def check(browser, page_name: str, slots: asyncio.Semaphore) -> list[str]:
         """What is wrong with one page: nothing when it loads, with its images, and logs no error."""
         async with slots:
-            page = await browser.new_page(viewport={"width": 1280, "height": 1600})
+            page = await browser.new_page()
             problems = []
             note = problems.append
             page.on("console", lambda m: note(f"console {m.type}: {m.text}") if m.type == "error" else None)
@@ -90,8 +92,9 @@ def test_every_page_loads_with_its_figures_and_no_console_errors(html, server):
     async def check_all() -> dict[str, list[str]]:
         async with async_playwright() as p:
             browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            context = await browser.new_context(viewport={"width": 1280, "height": 1600})
             slots = asyncio.Semaphore(AT_ONCE)
-            found = await asyncio.gather(*(check(browser, name, slots) for name in listed))
+            found = await asyncio.gather(*(check(context, name, slots) for name in listed))
             await browser.close()
         return dict(zip(listed, found))
 
