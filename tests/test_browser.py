@@ -5,6 +5,7 @@ Runs on the small book built by `make test`, or on ROBO_BOOK_HTML (CI: the full 
 import os
 import re
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -98,98 +99,95 @@ def test_every_page_loads_with_its_figures_and_no_console_errors(html, server):
             await browser.close()
         return dict(zip(listed, found))
 
-    problems = asyncio.run(check_all())
+    with ThreadPoolExecutor(1) as thread:  # a loop of its own: the module's synchronous Chromium may hold this one
+        problems = thread.submit(asyncio.run, check_all()).result()
     assert len(problems) == len(listed)
     assert {name: found for name, found in problems.items() if found} == {}
 
 
-def test_math_is_typeset_by_the_local_mathjax(html, server):
+@pytest.fixture(scope="module")
+def chromium():
+    """Chromium through Playwright's synchronous API, one for the module's tests (skipped where it is missing, a
+    failure in CI); each test opens a context of its own in it, with a cache and storage of its own."""
     if not Path(CHROMIUM).exists():
         if os.environ.get("CI"):
             pytest.fail("Chromium is missing: apt-get install chromium")
         pytest.skip("Chromium is not installed here; CI installs it")
     from playwright.sync_api import sync_playwright
-    assert (html / "_static" / "mathjax" / "tex-chtml.js").exists()
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        page = browser.new_page()
-        page.goto(f"{server}/book/utility.html", wait_until="load")
-        page.wait_for_function("window.MathJax && document.querySelectorAll('mjx-container').length > 0", timeout=20000)
+        yield browser
         browser.close()
 
 
-def chromium():
-    """Chromium through Playwright (skipped where it is missing, a failure in CI)."""
-    if not Path(CHROMIUM).exists():
-        if os.environ.get("CI"):
-            pytest.fail("Chromium is missing: apt-get install chromium")
-        pytest.skip("Chromium is not installed here; CI installs it")
-    from playwright.sync_api import sync_playwright
-    return sync_playwright()
+@pytest.fixture
+def page(chromium):
+    """A page in a new context of the module's Chromium."""
+    context = chromium.new_context(viewport={"width": 1280, "height": 1600})
+    yield context.new_page()
+    context.close()
+
+
+def test_math_is_typeset_by_the_local_mathjax(html, server, page):
+    assert (html / "_static" / "mathjax" / "tex-chtml.js").exists()
+    page.goto(f"{server}/book/utility.html", wait_until="load")
+    page.wait_for_function("window.MathJax && document.querySelectorAll('mjx-container').length > 0", timeout=20000)
 
 
 @pytest.mark.parametrize("where", ["server", "file"])
-def test_the_explorer_reads_the_best_two_block_world_and_draws_its_actions(html, server, where):
+def test_the_explorer_reads_the_best_two_block_world_and_draws_its_actions(html, server, where, page):
     # from a web server, and from the file system as `make book` tells the reader to open it (file://)
     from robo.book.explore import FILE, decode_actions, read
     data = read(html / "_static" / FILE)
     best = data["blocks"].index("0,3 3,5")
     codes = decode_actions(data["patterns"], data["alphabet"], data["actions"][best]).reshape(64, 4)
     address = f"{server}/book/explore.html" if where == "server" else (html / "book" / "explore.html").as_uri()
-    with chromium() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        page = browser.new_page(viewport={"width": 1280, "height": 1600})
-        errors = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(address, wait_until="load")
-        assert "could not read its data" not in page.inner_text("#robo-explorer")
-        page.wait_for_selector('[data-cell="0,3"]')
-        assert page.inner_text('[data-field="blocks"]') == "none (the empty world)"
-        page.click('[data-cell="0,3"]')
-        page.click('[data-cell="3,5"]')
-        assert page.inner_text('[data-field="blocks"]') == "0,3 3,5"
-        assert page.inner_text('[data-field="two_block"]') == "11.316"
-        assert page.inner_text('[data-field="two_block_rank"]') == "1"
-        assert page.inner_text('[data-field="n_states"]') == "126"
-        page.click('[data-cell="5,5"]')  # a third block is refused
-        assert "Two blocks at most" in page.inner_text(".robo-explorer-message")
-        assert page.inner_text('[data-field="blocks"]') == "0,3 3,5"
-        for h, heading in enumerate(data["headings"]):  # the second view: the arrows of each heading
-            page.check(f'input[name="robo-heading"][value="{heading}"]')
-            drawn = page.eval_on_selector_all(".robo-cell", "cells => cells.map(c => c.textContent)")
-            expected = []
-            for code in codes[:, h]:
-                if code in (0, 8):
-                    expected.append("" if code == 0 else "?")
-                else:
-                    expected.append("".join("\u2191\u2192\u2193\u2190"[(h + t) % 4]
-                                            for a, t in enumerate(data["turns"]) if code >> a & 1))
-            assert drawn == expected, heading
-        page.click('[data-cell="3,5"]')  # a block clicked again is removed
-        assert page.inner_text('[data-field="blocks"]') == "0,3"
-        assert page.inner_text('[data-field="one_block_rank"]') == str(data["one_block_rank"][1 + 3])
-        assert errors == []
-        browser.close()
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(address, wait_until="load")
+    assert "could not read its data" not in page.inner_text("#robo-explorer")
+    page.wait_for_selector('[data-cell="0,3"]')
+    assert page.inner_text('[data-field="blocks"]') == "none (the empty world)"
+    page.click('[data-cell="0,3"]')
+    page.click('[data-cell="3,5"]')
+    assert page.inner_text('[data-field="blocks"]') == "0,3 3,5"
+    assert page.inner_text('[data-field="two_block"]') == "11.316"
+    assert page.inner_text('[data-field="two_block_rank"]') == "1"
+    assert page.inner_text('[data-field="n_states"]') == "126"
+    page.click('[data-cell="5,5"]')  # a third block is refused
+    assert "Two blocks at most" in page.inner_text(".robo-explorer-message")
+    assert page.inner_text('[data-field="blocks"]') == "0,3 3,5"
+    for h, heading in enumerate(data["headings"]):  # the second view: the arrows of each heading
+        page.check(f'input[name="robo-heading"][value="{heading}"]')
+        drawn = page.eval_on_selector_all(".robo-cell", "cells => cells.map(c => c.textContent)")
+        expected = []
+        for code in codes[:, h]:
+            if code in (0, 8):
+                expected.append("" if code == 0 else "?")
+            else:
+                expected.append("".join("\u2191\u2192\u2193\u2190"[(h + t) % 4]
+                                        for a, t in enumerate(data["turns"]) if code >> a & 1))
+        assert drawn == expected, heading
+    page.click('[data-cell="3,5"]')  # a block clicked again is removed
+    assert page.inner_text('[data-field="blocks"]') == "0,3"
+    assert page.inner_text('[data-field="one_block_rank"]') == str(data["one_block_rank"][1 + 3])
+    assert errors == []
 
 
-def test_the_scorecard_fits_its_column_and_no_cell_reads_nan(html, server):
-    with chromium() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        page = browser.new_page(viewport={"width": 1280, "height": 1600})
-        page.goto(f"{server}/book/scorecard.html", wait_until="load")
-        size = page.evaluate("""() => {
-            const figure = document.querySelector('figure[data-table="scorecard-scorecard"]');
-            const table = figure.querySelector('table'), box = table.parentElement;
-            const column = document.querySelector('article.bd-article');
-            return {table: table.getBoundingClientRect().width, column: column.getBoundingClientRect().width,
-                    scroll: box.scrollWidth, box: box.clientWidth,
-                    rows: table.querySelectorAll('tbody tr').length,
-                    cells: [...document.querySelectorAll('td, th')].map(c => c.textContent.trim())};
-        }""")
-        assert size["rows"] > 40
-        assert size["table"] <= size["column"] and size["scroll"] <= size["box"], size
-        assert not [c for c in size["cells"] if c.lower() == "nan"]
-        browser.close()
+def test_the_scorecard_fits_its_column_and_no_cell_reads_nan(html, server, page):
+    page.goto(f"{server}/book/scorecard.html", wait_until="load")
+    size = page.evaluate("""() => {
+        const figure = document.querySelector('figure[data-table="scorecard-scorecard"]');
+        const table = figure.querySelector('table'), box = table.parentElement;
+        const column = document.querySelector('article.bd-article');
+        return {table: table.getBoundingClientRect().width, column: column.getBoundingClientRect().width,
+                scroll: box.scrollWidth, box: box.clientWidth,
+                rows: table.querySelectorAll('tbody tr').length,
+                cells: [...document.querySelectorAll('td, th')].map(c => c.textContent.trim())};
+    }""")
+    assert size["rows"] > 40
+    assert size["table"] <= size["column"] and size["scroll"] <= size["box"], size
+    assert not [c for c in size["cells"] if c.lower() == "nan"]
 
 
 # The WCAG 2 contrast ratio of every piece of text shown in the article against the colour behind it: the element's
@@ -234,20 +232,16 @@ CONTRAST = """() => {
 
 
 @pytest.mark.parametrize("mode", ["light", "dark"])
-def test_the_scorecard_and_the_explorer_keep_their_text_readable_in_light_and_dark_mode(server, mode):
-    with chromium() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        page = browser.new_page(viewport={"width": 1280, "height": 1600})
-        page.add_init_script(f"localStorage.setItem('mode', '{mode}')")  # the theme's switch remembers it there
-        measured = {}
-        for name in ("scorecard", "explore"):
-            page.goto(f"{server}/book/{name}.html", wait_until="load")
-            assert page.evaluate("document.documentElement.dataset.theme") == mode
-            if name == "explore":  # a world, and the message a third block brings
-                for cell in ("0,3", "3,5", "5,5"):
-                    page.click(f'[data-cell="{cell}"]')
-            measured[name] = page.evaluate(CONTRAST)
-        browser.close()
+def test_the_scorecard_and_the_explorer_keep_their_text_readable_in_light_and_dark_mode(server, mode, page):
+    page.add_init_script(f"localStorage.setItem('mode', '{mode}')")  # the theme's switch remembers it there
+    measured = {}
+    for name in ("scorecard", "explore"):
+        page.goto(f"{server}/book/{name}.html", wait_until="load")
+        assert page.evaluate("document.documentElement.dataset.theme") == mode
+        if name == "explore":  # a world, and the message a third block brings
+            for cell in ("0,3", "3,5", "5,5"):
+                page.click(f'[data-cell="{cell}"]')
+        measured[name] = page.evaluate(CONTRAST)
     explorer = measured["explore"]
     texts = {m["text"] for m in explorer}
     assert {"Its random optimal policy over each family", "family", "Blocks", "?"} <= texts, "headings, table, board"
