@@ -1,8 +1,8 @@
 """The chapters' kernels forked from one server (robo.book.kernels) behave as kernels started anew."""
 import os
+import shutil
 import signal
 import subprocess
-import sys
 
 import nbformat
 import pytest
@@ -61,8 +61,9 @@ def test_a_forked_kernel_runs_a_notebook_as_a_new_one_does_each_in_a_process_of_
         second = run(source, tmp_path / "second.ipynb", work, kernel_manager_class=manager)
         with pytest.raises(papermill.PapermillExecutionError) as error:
             run(failing, tmp_path / "failed.ipynb", work, kernel_manager_class=manager)
-        left = kernels.Forked(kernels.fork(address, [sys.executable, "-m", "ipykernel_launcher", "-f",
-                                                     str(tmp_path / "left.json")], dict(os.environ), str(work)))
+        # another command line is run as it is (exec), in a session of its own; left running, it has no parent
+        # poller of its own, as a kernel has: only the server can end it
+        left = kernels.Forked(kernels.fork(address, [shutil.which("sleep"), "60"], dict(os.environ), str(work)))
         assert left.poll() is None
     assert first[0] == fresh[0]  # the same working folder, environment and module path
     assert first[0][0].startswith(f"{work}\n{value}\n[")
@@ -73,7 +74,7 @@ def test_a_forked_kernel_runs_a_notebook_as_a_new_one_does_each_in_a_process_of_
     assert pids[0][0] != pids[1][0] and pids[0][1] == pids[1][1] != str(os.getpid()), "forked from one server"
     assert pids[0][2] == "True", "in a session of its own, as Jupyter starts a kernel"
     assert error.value.ename == "ModuleNotFoundError"  # a failing cell fails as in a new kernel
-    assert left.wait(timeout=10) == 0, "a kernel left running ends when its server does"
+    assert left.wait(timeout=10) == 0, "a process the server forked, left running, is ended with it"
     with pytest.raises(OSError):  # nothing listens there any more
         kernels.fork(address, ["x"], {}, str(tmp_path))
 

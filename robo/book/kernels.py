@@ -72,8 +72,9 @@ def serve(listener: socket.socket, notebooks: list[str]) -> int:
     """The fork server: import the kernel and what ``notebooks`` import, then fork a kernel for each request on
     ``listener`` (a Unix socket, bound and listening), until the process that started it closes standard input.
 
-    A request is one line of JSON, ``{"argv", "env", "cwd"}``; the reply, the new kernel's process id. Returns
-    the server's exit status; in a forked kernel it does not return (see :func:`_become_kernel`).
+    A request is one line of JSON, ``{"argv", "env", "cwd"}``; the reply, the new kernel's process id. A kernel
+    still running when the server ends is ended too (SIGTERM to its session). Returns the server's exit status;
+    in a forked kernel it does not return (see :func:`_become_kernel`).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops reproduce, which then closes standard input
     os.environ.setdefault("MPLBACKEND", INLINE)
@@ -85,6 +86,9 @@ def serve(listener: socket.socket, notebooks: list[str]) -> int:
     while True:
         ready, _, _ = select.select([listener, sys.stdin], [], [])
         if sys.stdin in ready:  # closed: whoever started the server has ended
+            for pid in list(RUNNING):
+                with contextlib.suppress(OSError):
+                    os.killpg(pid, signal.SIGTERM)
             return 0
         conn, _ = listener.accept()
         request = json.loads(conn.makefile("r").readline())
@@ -96,17 +100,21 @@ def serve(listener: socket.socket, notebooks: list[str]) -> int:
             os.close(started_r)
             _become_kernel(request, started_w)
         os.close(started_w)
+        RUNNING.add(pid)
         os.read(started_r, 1)  # the kernel has its own session: a signal to its group now reaches it alone
         os.close(started_r)
         conn.sendall(f"{pid}\n".encode())
         conn.close()
 
 
+RUNNING: set[int] = set()  # in the server: the kernels it forked that have not ended
+
+
 def _reap(*_) -> None:
     """Wait for every kernel that has ended: waited for, its CPU time counts as this server's children's."""
     with contextlib.suppress(ChildProcessError):
-        while os.waitpid(-1, os.WNOHANG)[0]:
-            pass
+        while pid := os.waitpid(-1, os.WNOHANG)[0]:
+            RUNNING.discard(pid)
 
 
 def _become_kernel(request: dict, started: int) -> None:
@@ -223,7 +231,8 @@ def manager(address: str):
 @contextlib.contextmanager
 def server(notebooks, where: Path | None = None):
     """A fork server for kernels that run ``notebooks``, for the time of the ``with`` block: its address, or
-    None where kernels cannot be forked. It ends with the block, or when this process ends.
+    None where kernels cannot be forked. It ends with the block, or when this process ends, and so do the
+    kernels it forked that still run.
 
     Its socket lies in a new folder (only this user may enter it) in ``where``, or in the system's temporary
     folder where the path would be too long for a socket (107 bytes). The socket listens before the server
