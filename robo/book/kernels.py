@@ -93,14 +93,17 @@ def serve(listener: socket.socket, notebooks: list[str]) -> int:
         conn, _ = listener.accept()
         request = json.loads(conn.makefile("r").readline())
         started_r, started_w = os.pipe()
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGCHLD})  # not reaped before it is counted as running
         pid = os.fork()
         if pid == 0:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGCHLD})
             for fd in (listener, conn):
                 fd.close()
             os.close(started_r)
             _become_kernel(request, started_w)
-        os.close(started_w)
         RUNNING.add(pid)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGCHLD})
+        os.close(started_w)
         os.read(started_r, 1)  # the kernel has its own session: a signal to its group now reaches it alone
         os.close(started_r)
         conn.sendall(f"{pid}\n".encode())
