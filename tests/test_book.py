@@ -59,20 +59,26 @@ def parameters_cell_of(nb):
     return next(c for c in nb.cells if "parameters" in c.metadata.get("tags", []))
 
 
+def every_chapter_has_run(root: Path, monkeypatch) -> None:
+    """``root``, with a copy of the notebooks, as the project, where every chapter has results: `robo reproduce
+    --only STEM` runs STEM and the pages that read all, no other."""
+    from robo import paths
+    shutil.copytree(REPO / "notebooks", root / "notebooks")
+    monkeypatch.setenv("ROBO_ROOT", str(root))
+    for spec in CHAPTERS:
+        paths.results(spec.stem).parent.mkdir(parents=True, exist_ok=True)
+        paths.results(spec.stem).write_text("{}")
+
+
 def test_reproduce_writes_the_parameters_cell_of_each_chapter_it_runs_and_no_other(tmp_path, monkeypatch):
     from robo.book import parameters_cell as cell
     from robo.book import reproduce
     from robo.book.chapters import chapter
-    shutil.copytree(REPO / "notebooks", tmp_path / "notebooks")
+    every_chapter_has_run(tmp_path, monkeypatch)
     for stem in ("formalism", "utility"):  # both stale
         nb = nbformat.read(tmp_path / "notebooks" / f"{stem}.ipynb", as_version=4)
         parameters_cell_of(nb).source = "gamma = 0.5"
         nbformat.write(nb, tmp_path / "notebooks" / f"{stem}.ipynb")
-    monkeypatch.setenv("ROBO_ROOT", str(tmp_path))
-    from robo import paths
-    for spec in CHAPTERS:  # every chapter has run: only the chosen one, and the pages that read all, run again
-        paths.results(spec.stem).parent.mkdir(parents=True, exist_ok=True)
-        paths.results(spec.stem).write_text("{}")
     ran = []
     monkeypatch.setattr(reproduce, "schedule", lambda steps, run, done, jobs: ran.extend(s for s, _ in steps))
     assert reproduce.reproduce(only=["formalism"], build_book=False, fresh_kernels=True) == 0
@@ -87,11 +93,7 @@ def test_the_kernels_are_forked_from_one_server_for_the_chapters_run_unless_fres
         tmp_path, monkeypatch, fresh):
     from robo import paths
     from robo.book import kernels, reproduce
-    shutil.copytree(REPO / "notebooks", tmp_path / "notebooks")
-    monkeypatch.setenv("ROBO_ROOT", str(tmp_path))
-    for spec in CHAPTERS:
-        paths.results(spec.stem).parent.mkdir(parents=True, exist_ok=True)
-        paths.results(spec.stem).write_text("{}")
+    every_chapter_has_run(tmp_path, monkeypatch)
     servers, given = [], []
 
     @contextlib.contextmanager
