@@ -51,12 +51,17 @@ def test_no_page_loads_anything_from_the_network(html):
 AT_ONCE = 4
 
 
-@pytest.mark.long
-def test_every_page_loads_with_its_figures_and_no_console_errors(html, server):
+def need_chromium() -> None:
+    """Skip where Chromium is missing; in CI, fail."""
     if not Path(CHROMIUM).exists():
         if os.environ.get("CI"):
             pytest.fail("Chromium is missing: apt-get install chromium")
         pytest.skip("Chromium is not installed here (apt-get install chromium); CI installs it")
+
+
+@pytest.mark.long
+def test_every_page_loads_with_its_figures_and_no_console_errors(html, server):
+    need_chromium()
     import asyncio
 
     from playwright.async_api import async_playwright
@@ -66,10 +71,10 @@ def test_every_page_loads_with_its_figures_and_no_console_errors(html, server):
     listed = pages(html)
     assert "index.html" in listed and "book/one-block.html" in listed
 
-    async def check(browser, page_name: str, slots: asyncio.Semaphore) -> list[str]:
+    async def check(context, page_name: str, slots: asyncio.Semaphore) -> list[str]:
         """What is wrong with one page: nothing when it loads, with its images, and logs no error."""
         async with slots:
-            page = await browser.new_page()
+            page = await context.new_page()
             problems = []
             note = problems.append
             page.on("console", lambda m: note(f"console {m.type}: {m.text}") if m.type == "error" else None)
@@ -107,12 +112,9 @@ def test_every_page_loads_with_its_figures_and_no_console_errors(html, server):
 
 @pytest.fixture(scope="module")
 def chromium():
-    """Chromium through Playwright's synchronous API, one for the module's tests (skipped where it is missing, a
-    failure in CI); each test opens a context of its own in it, with a cache and storage of its own."""
-    if not Path(CHROMIUM).exists():
-        if os.environ.get("CI"):
-            pytest.fail("Chromium is missing: apt-get install chromium")
-        pytest.skip("Chromium is not installed here; CI installs it")
+    """Chromium through Playwright's synchronous API, one for the module's tests; each test opens a context of its
+    own in it, with a cache and storage of its own."""
+    need_chromium()
     from playwright.sync_api import sync_playwright
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
