@@ -79,6 +79,30 @@ def test_a_forked_kernel_runs_a_notebook_as_a_new_one_does_each_in_a_process_of_
         kernels.fork(address, ["x"], {}, str(tmp_path))
 
 
+# A chapter's work in small: a glued number, a table, a figure and a cached result of the compiled kernel
+CHAPTER = [
+    "import sys\nbefore = set(sys.modules)",
+    "import matplotlib.pyplot as plt\nimport pandas as pd\nfrom robo.book.chapter import Chapter\n"
+    "from robo.blockworld.families import parse_family\nfrom robo.engine.cache import cached\n"
+    "from robo.paper import experiments",
+    "ch = Chapter('formalism', {})\nch.glue('n', 1)\nch.table(pd.DataFrame({'a': [1.5]}), 't', 'A table')\n"
+    "ch.figure(plt.figure(), 'f')\ncached(experiments.rank, family=parse_family('one-block'))",
+    "print(' '.join(sorted(set(sys.modules) - before)))",
+]
+
+
+def test_a_forked_kernel_finds_loaded_what_a_chapter_uses(tmp_path, monkeypatch):
+    source = notebook(tmp_path / "chapter.ipynb", CHAPTER)
+    for name in ("ROBO_ROOT", "ROBO_CACHE"):
+        monkeypatch.setenv(name, str(tmp_path / name))
+    with kernels.server([source]) as address:
+        cells = run(source, tmp_path / "out.ipynb", tmp_path, kernel_manager_class=kernels.manager(address))
+    # the kernel's own: the inline backend, which needs the kernel's shell, and PIL's plugins, as a PNG is written
+    own = ("matplotlib_inline", "IPython.core.pylabtools", "PIL.")
+    new = [m for m in cells[-1][0].split() if not m.startswith(own)]
+    assert new == [], "the server imports what the glue imports, and loads the compiled kernel, before it forks"
+
+
 def test_forked_stands_for_a_popen_of_another_process():
     proc = subprocess.Popen(["sleep", "30"])
     kernel = kernels.Forked(proc.pid)

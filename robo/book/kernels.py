@@ -2,9 +2,9 @@
 
 A new Python kernel spends about two seconds of CPU before a chapter's first line runs: it starts Python, then
 imports IPython, the kernel, numpy, pandas, matplotlib and robo. ``robo reproduce`` instead starts one server
-(:func:`serve`) that imports, once, the kernel and every module the chapters import; each chapter's kernel is then
-a process forked from that server, given the command line, the environment and the working folder that Jupyter
-would have given a new one. Each kernel is still a process of its own, started before any chapter ran in it, so no
+(:func:`serve`) that imports, once, the kernel and every module the chapters import, and does what each chapter's
+first expensive result would (:func:`warm`); each chapter's kernel is then a process forked from that server,
+given the command line, the environment and the working folder that Jupyter would have given a new one. Each kernel is still a process of its own, started before any chapter ran in it, so no
 chapter sees another's state.
 
 Forking needs ``os.fork`` and Linux's ``os.pidfd_open`` (to wait for a process that is not one's child); without
@@ -28,6 +28,13 @@ import tempfile
 from pathlib import Path
 
 INLINE = "module://matplotlib_inline.backend_inline"  # what ipykernel sets, unless MPLBACKEND says otherwise
+# What every kernel imports besides its cells' imports: as it starts (the kernel, its debugger and IPython's
+# extensions), and as the book's glue runs (its tables, glued values, figures, CSV files and the cache's keys).
+# Not the inline backend: imported before the kernel's shell exists, it would not show the figures.
+KERNEL = ("ipykernel.kernelapp", "ipykernel.ipkernel", "ipykernel.debugger", "IPython.core.debugger",
+          "IPython.extensions.storemagic", "IPython.core.completerlib", "robo.book.tables", "myst_nb.ext.glue",
+          "matplotlib.backends.backend_svg", "pandas.io.formats.csvs", "pandas.io.formats.html",
+          "pandas.io.formats.string", "grimp")
 
 
 def available() -> bool:
@@ -80,7 +87,9 @@ def serve(listener: socket.socket, notebooks: list[str]) -> int:
     os.environ.setdefault("MPLBACKEND", INLINE)
     # ipykernel reads JPY_PARENT_PID once, as it is imported: its kernels then end if this server dies
     os.environ["JPY_PARENT_PID"] = str(os.getpid())
-    preload(["ipykernel.kernelapp", "ipykernel.ipkernel", *imported_by(notebooks)])
+    os.environ.setdefault("PYDEVD_DISABLE_FILE_VALIDATION", "1")  # as papermill's own command sets it
+    preload([*KERNEL, *imported_by(notebooks)])
+    warm()
     gc.freeze()  # what is loaded stays shared with the kernels: their collections do not touch (and copy) it
     signal.signal(signal.SIGCHLD, _reap)
     while True:
@@ -108,6 +117,14 @@ def serve(listener: socket.socket, notebooks: list[str]) -> int:
         os.close(started_r)
         conn.sendall(f"{pid}\n".encode())
         conn.close()
+
+
+def warm() -> None:
+    """Do once, before any kernel is forked, what each kernel's first expensive result would: parse robo's
+    modules for the cache's keys, and load the compiled kernel."""
+    from robo.engine import batch, cache
+    cache.parse_modules()
+    batch.load_kernel()
 
 
 RUNNING: set[int] = set()  # in the server: the kernels it forked that have not ended

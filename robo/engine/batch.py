@@ -25,6 +25,7 @@ from robo.blockworld import symmetry
 from robo.blockworld.extension import UNIFORM, Extension, extend_family
 from robo.blockworld.readings import DEFAULTS, Readings
 from robo.blockworld.realization import Realizations, observe
+from robo.blockworld.simulator import World
 from robo.errors import InputError, NotConverged
 from robo.formalism.mdp import ACCURACY, GAMMA, check_choice, check_gamma, sweep_bound
 from robo.formalism.policies import EXACT_TOLERANCE, TIES, WARM_SWEEPS
@@ -464,6 +465,14 @@ def family_utilities(policies, worlds, readings: Readings = DEFAULTS, workers: i
     p = plan(worlds)
     realizations = observe([worlds[i] for i in p.evaluated], readings.options, readings.reward)
     return family_means(_family_columns(policies, realizations, readings.gamma, workers), p.weight)
+
+
+def load_kernel() -> None:
+    """Load the compiled kernel (:mod:`robo.engine.kernel`) from numba's disk cache, or compile it, as the first
+    evaluation in a process would: a process forked after this finds it loaded (:mod:`robo.book.kernels`).
+    Two small worlds are evaluated, on one thread."""
+    realizations = observe([World(), World(((0, 0),))])
+    cross_utilities(train(realizations), realizations, workers=1)
 
 
 def _class_index(labels: np.ndarray, rep: np.ndarray) -> np.ndarray:

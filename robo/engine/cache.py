@@ -114,6 +114,20 @@ def _parse(source: str) -> tuple[str, frozenset, frozenset]:
     return code_digest(source), frozenset(constants), frozenset(called)
 
 
+def numeric_modules() -> list[str]:
+    """Every module of :data:`NUMERIC`, by name, sorted."""
+    package = paths.package()
+    return sorted(".".join(("robo", *p.relative_to(package).with_suffix("").parts)).removesuffix(".__init__")
+                  for sub in NUMERIC for p in (package / sub).rglob("*.py"))
+
+
+def parse_modules() -> None:
+    """Parse every module of :data:`NUMERIC` now (:func:`_read` keeps each by its content): a process forked
+    after this keys its results without parsing them again (:mod:`robo.book.kernels`)."""
+    for m in numeric_modules():
+        _read(_source(m))
+
+
 @lru_cache(maxsize=64)
 def code_hash(module: str | None = None, data: bool = True) -> str:
     """The code a result depends on, hashed: :func:`code_digest` of ``module``'s :func:`closure`, the bytes of the
@@ -127,8 +141,7 @@ def code_hash(module: str | None = None, data: bool = True) -> str:
     package = paths.package()
     modules = closure(module) if module is not None else ()
     if not modules:
-        modules = sorted(".".join(("robo", *p.relative_to(package).with_suffix("").parts)).removesuffix(".__init__")
-                         for sub in NUMERIC for p in (package / sub).rglob("*.py"))
+        modules = numeric_modules()
         names = sorted(p.name for p in (package / "data").glob("*"))
     else:
         names = data_files(modules)
