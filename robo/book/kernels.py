@@ -169,7 +169,21 @@ def _become_kernel(request: dict, started: int) -> None:
         runpy.run_module("ipykernel_launcher", run_name="__main__", alter_sys=True)
     except SystemExit as e:
         code = e.code if isinstance(e.code, int) else 0 if e.code is None else 1
-    sys.exit(code)  # the interpreter ends as a kernel's does: its exit handlers run
+    _end(code)
+
+
+def _end(code: int) -> None:
+    """End a forked kernel as the interpreter ends, less its teardown, which would touch (and so copy) much of
+    the memory shared with the server: threads are waited for, the exit handlers run and the output is flushed,
+    then the process exits (as multiprocessing ends the processes it forks)."""
+    import atexit
+    import threading
+    threading._shutdown()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
 
 
 class Forked:
