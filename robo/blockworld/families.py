@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from itertools import combinations
 
 import numpy as np
@@ -41,8 +41,10 @@ class Family:
         return closed_under_symmetry(self.worlds)
 
 
+@lru_cache(maxsize=4)
 def all_worlds(n_blocks: int) -> tuple[World, ...]:
-    """Every world with ``n_blocks`` blocks, in lexicographic order of their cells."""
+    """Every world with ``n_blocks`` blocks, in lexicographic order of their cells (the last few are kept: they
+    are immutable, and the three-block family alone is 41,664 worlds)."""
     # the cells come valid, distinct and in order: the worlds skip World's checks
     return tuple(World.trusted(tuple(divmod(c, SIZE) for c in cells))
                  for cells in combinations(range(N_CELLS), n_blocks))
