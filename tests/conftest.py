@@ -3,11 +3,13 @@ import fcntl
 import functools
 import io
 import json
+import math
 import os
 import shutil
 import subprocess
 import sys
 import warnings
+from collections import Counter
 from pathlib import Path
 
 import hypothesis.strategies as st
@@ -104,8 +106,19 @@ def uses(item, fixture: str) -> bool:
             or f'getfixturevalue("{fixture}")' in _requested_in(Path(str(item.fspath))))
 
 
+# pytest's cache holds each test's seconds from the last run that ran it, to order the long readers by
+DURATIONS = "robo/durations"
+_seconds: dict = {}
+
+
+def _scope(item) -> str:
+    """What one worker runs as a unit: the test's xdist group, or the test alone."""
+    group = item.get_closest_marker("xdist_group")
+    return group.args[0] if group and group.args else getattr(item, "nodeid", "")
+
+
 @pytest.hookimpl(tryfirst=True)
-def pytest_collection_modifyitems(items):
+def pytest_collection_modifyitems(config, items):
     for item in items:
         for fixture, group in GROUPS.items():
             if uses(item, fixture):
@@ -113,9 +126,27 @@ def pytest_collection_modifyitems(items):
     readers = [item for item in items if uses(item, SHARED)]
     if readers:
         others = [item for item in items if item not in readers]
-        # the long readers first (marked ``long``), so that no worker is left with one while the other waits
-        rest = sorted(readers[1:], key=lambda item: item.get_closest_marker("long") is None)
-        items[:] = readers[:1] + others + rest
+        # the long readers first (marked ``long``), so that no worker is left with one while the other waits; the
+        # longest unit first, as the last run timed them (one never timed counts as the longest)
+        cache = getattr(config, "cache", None)
+        seconds = cache.get(DURATIONS, {}) if cache is not None else {}
+        long = [item for item in readers[1:] if item.get_closest_marker("long")]
+        unit = Counter()
+        for item in long:
+            unit[_scope(item)] += seconds.get(getattr(item, "nodeid", ""), math.inf)
+        long.sort(key=lambda item: -unit[_scope(item)])
+        items[:] = readers[:1] + others + long + [item for item in readers[1:] if item not in long]
+
+
+def pytest_runtest_logreport(report):
+    _seconds[report.nodeid] = _seconds.get(report.nodeid, 0.0) + report.duration
+
+
+def pytest_sessionfinish(session):
+    """The run's durations, kept in pytest's cache (by the process that ran or gathered every test)."""
+    cache = getattr(session.config, "cache", None)
+    if cache is not None and _seconds and not hasattr(session.config, "workerinput"):
+        cache.set(DURATIONS, {**cache.get(DURATIONS, {}), **_seconds})
 
 
 def shared(tmp_path_factory, name: str, build) -> Path:

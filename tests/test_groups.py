@@ -93,20 +93,45 @@ def test_two_workers_asking_for_the_small_book_at_once_share_one_build_and_its_f
     assert len(log.read_text().split()) == 1, "built once"
 
 
+class Item:
+    """What the ordering reads of a test: its name, fixtures, file, marks and node id."""
+
+    def __init__(self, name, fixtures, long=False, group=None):
+        import conftest
+        self.name, self.nodeid, self.fixturenames, self.fspath = name, name, fixtures, conftest.__file__
+        self.marks = {"long": pytest.mark.long if long else None,
+                      "xdist_group": pytest.mark.xdist_group(group) if group else None}
+
+    def add_marker(self, marker):
+        pass
+
+    def get_closest_marker(self, name):
+        return self.marks.get(name)
+
+
 def test_the_first_test_of_the_small_book_comes_first_and_the_others_last():
     import conftest
 
-    class Item:
-        def __init__(self, name, fixtures, long=False):
-            self.name, self.fixturenames, self.fspath, self.long = name, fixtures, conftest.__file__, long
-
-        def add_marker(self, marker):
-            pass
-
-        def get_closest_marker(self, name):
-            return pytest.mark.long if name == "long" and self.long else None
-
     items = [Item("a", ()), Item("b", ("small_book",)), Item("c", ()), Item("d", ("small_book",)), Item("e", ()),
              Item("f", ("small_book",), long=True), Item("g", ("small_book",))]
-    conftest.pytest_collection_modifyitems(items)
+    conftest.pytest_collection_modifyitems(None, items)
     assert [i.name for i in items] == ["b", "a", "c", "e", "f", "d", "g"]
+
+
+def test_the_long_readers_come_longest_unit_first_as_the_last_run_timed_them():
+    import conftest
+
+    timed = {"f": 5.0, "h": 8.0, "i": 3.0, "j": 4.0}
+
+    class Config:
+        class cache:  # pytest's cache, as the last run left it
+            get = staticmethod(lambda key, default: timed if key == conftest.DURATIONS else default)
+
+    items = [Item("b", ("small_book",)), Item("a", ()), Item("f", ("small_book",), long=True),
+             Item("g", ("small_book",)), Item("h", ("small_book",), long=True),
+             Item("i", ("small_book",), long=True, group="prints"),
+             Item("j", ("small_book",), long=True, group="prints"),
+             Item("k", ("small_book",), long=True)]
+    conftest.pytest_collection_modifyitems(Config, items)
+    # a group counts as one: i and j (7 s) before f (5 s); k was never timed, so it comes first
+    assert [i.name for i in items] == ["b", "a", "k", "h", "i", "j", "f", "g"]
