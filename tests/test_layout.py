@@ -17,11 +17,14 @@ MODULES = sorted(".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).r
 BELOW_THE_BOOK = [m for m in MODULES if not m.startswith(("robo.book", "robo.cli", "robo.__main__"))]
 
 # Each module is imported in a child forked from one process that holds the third-party libraries robo uses and
-# no module of robo's: the child starts as a fresh interpreter would, without paying for numpy, pandas and numba
-# again (a second each). Opening a file and reading a path are spied on from the fork on.
+# no module of robo's: the child starts as a fresh interpreter would, without paying for numpy, pandas, numba or
+# Dask again (a second each). Opening a file and reading a path are spied on from the fork on.
 PROBE = """
-import builtins, io, json, os, pathlib, sys, importlib
-import matplotlib, numba, numpy, pandas, scipy.sparse, scipy.stats  # robo's heaviest, loaded once
+import builtins, contextlib, io, json, os, pathlib, sys, importlib
+for name in ("matplotlib", "numba", "numpy", "pandas", "scipy.sparse", "scipy.stats", "dask.distributed",
+             "gymnasium", "grimp", "nbformat", "tqdm", "threadpoolctl", "yaml"):  # robo's libraries, loaded once
+    with contextlib.suppress(ImportError):  # an extra that is not installed
+        importlib.import_module(name)
 assert not [m for m in sys.modules if m == "robo" or m.startswith("robo.")]
 real_open, real_read_text, real_read_bytes = builtins.open, pathlib.Path.read_text, pathlib.Path.read_bytes
 for line in sys.stdin:
