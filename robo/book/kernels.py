@@ -4,8 +4,8 @@ A new Python kernel spends about two seconds of CPU before a chapter's first lin
 imports IPython, the kernel, numpy, pandas, matplotlib and robo. ``robo reproduce`` instead starts one server
 (:func:`serve`) that imports, once, the kernel and every module the chapters import, and does what each chapter's
 first expensive result would (:func:`warm`); each chapter's kernel is then a process forked from that server,
-given the command line, the environment and the working folder that Jupyter would have given a new one. Each kernel is still a process of its own, started before any chapter ran in it, so no
-chapter sees another's state.
+given the command line, the environment and the working folder that Jupyter would have given a new one. Each
+kernel is still a process of its own, started before any chapter ran in it, so no chapter sees another's state.
 
 Forking needs ``os.fork`` and Linux's ``os.pidfd_open`` (to wait for a process that is not one's child); without
 them, or with ``robo reproduce --fresh-kernels``, each kernel starts as Jupyter starts it.
@@ -123,8 +123,11 @@ def warm() -> None:
     """Do once, before any kernel is forked, what each kernel's first expensive result would: parse robo's
     modules for the cache's keys, and load the compiled kernel."""
     from robo.engine import batch, cache
-    cache.parse_modules()
-    batch.load_kernel()
+    for step in (cache.parse_modules, batch.load_kernel):
+        try:
+            step()
+        except Exception:  # noqa: BLE001 - the chapter that needs it fails there, and tells
+            pass
 
 
 RUNNING: set[int] = set()  # in the server: the kernels it forked that have not ended

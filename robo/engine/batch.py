@@ -469,8 +469,8 @@ def family_utilities(policies, worlds, readings: Readings = DEFAULTS, workers: i
 
 def load_kernel() -> None:
     """Load the compiled kernel (:mod:`robo.engine.kernel`) from numba's disk cache, or compile it, as the first
-    evaluation in a process would: a process forked after this finds it loaded (:mod:`robo.book.kernels`).
-    Two small worlds are evaluated, on one thread."""
+    evaluation in a process would: a process forked after this finds it loaded. Two small worlds are evaluated,
+    on one thread."""
     realizations = observe([World(), World(((0, 0),))])
     cross_utilities(train(realizations), realizations, workers=1)
 

@@ -123,7 +123,7 @@ def numeric_modules() -> list[str]:
 
 def parse_modules() -> None:
     """Parse every module of :data:`NUMERIC` now (:func:`_read` keeps each by its content): a process forked
-    after this keys its results without parsing them again (:mod:`robo.book.kernels`)."""
+    after this keys its results without parsing them again."""
     for m in numeric_modules():
         _read(_source(m))
 
