@@ -114,7 +114,7 @@ _seconds: dict = {}
 def _scope(item) -> str:
     """What one worker runs as a unit: the test's xdist group, or the test alone."""
     group = item.get_closest_marker("xdist_group")
-    return group.args[0] if group and group.args else getattr(item, "nodeid", "")
+    return group.args[0] if group and group.args else item.nodeid
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -133,7 +133,7 @@ def pytest_collection_modifyitems(config, items):
         long = [item for item in readers[1:] if item.get_closest_marker("long")]
         unit = Counter()
         for item in long:
-            unit[_scope(item)] += seconds.get(getattr(item, "nodeid", ""), math.inf)
+            unit[_scope(item)] += seconds.get(item.nodeid, math.inf)
         long.sort(key=lambda item: -unit[_scope(item)])
         items[:] = readers[:1] + others + long + [item for item in readers[1:] if item not in long]
 

@@ -49,6 +49,7 @@ def test_no_page_loads_anything_from_the_network(html):
 # Pages open at once: each waits on the server and on its scripts as much as it renders. They share one browser
 # context, as a reader's tabs share a cache: the theme's scripts and MathJax are fetched and compiled once.
 AT_ONCE = 4
+VIEWPORT = {"width": 1280, "height": 1600}
 
 
 def need_chromium() -> None:
@@ -98,7 +99,7 @@ def test_every_page_loads_with_its_figures_and_no_console_errors(html, server):
     async def check_all() -> dict[str, list[str]]:
         async with async_playwright() as p:
             browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-            context = await browser.new_context(viewport={"width": 1280, "height": 1600})
+            context = await browser.new_context(viewport=VIEWPORT)
             slots = asyncio.Semaphore(AT_ONCE)
             found = await asyncio.gather(*(check(context, name, slots) for name in listed))
             await browser.close()
@@ -125,7 +126,7 @@ def chromium():
 @pytest.fixture
 def page(chromium):
     """A page in a new context of the module's Chromium."""
-    context = chromium.new_context(viewport={"width": 1280, "height": 1600})
+    context = chromium.new_context(viewport=VIEWPORT)
     yield context.new_page()
     context.close()
 

@@ -121,7 +121,8 @@ def serve(listener: socket.socket, notebooks: list[str]) -> int:
 
 def warm() -> None:
     """Do once, before any kernel is forked, what each kernel's first expensive result would: parse robo's
-    modules for the cache's keys, and load the compiled kernel."""
+    modules for the cache's keys, and load the compiled kernel. Not the cache's import graph: grimp builds it on
+    threads of its own, which a fork does not carry over, and a kernel builds it in a few hundredths of a second."""
     from robo.engine import batch, cache
     for step in (cache.parse_modules, batch.load_kernel):
         try:
