@@ -152,6 +152,25 @@ def test_figures_and_tables_are_written_for_download(small_book):
     assert "utility.png" in html and "ranking.csv" in html
 
 
+def test_a_page_shows_the_png_it_offers_at_the_size_the_figure_is_drawn(small_book):
+    import base64
+
+    import matplotlib
+    from PIL import Image
+
+    from robo.book.chapter import DPI
+    nb = nbformat.read(small_book / "book" / "one-block.ipynb", as_version=4)
+    shown = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if "image/png" in o.get("data", {})]
+    files = {(p.read_bytes()): p for p in (small_book / "book" / "figures" / "one-block").glob("*.png")}
+    assert shown and len(shown) == len(files)
+    for output in shown:
+        data = base64.b64decode(output.data["image/png"])
+        assert data in files, "the page shows the very file it offers"
+        with Image.open(files[data]) as image:  # drawn at DPI, shown at the size matplotlib draws it on screen
+            shown_at = image.width * matplotlib.rcParamsDefault["figure.dpi"] / DPI
+            assert abs(output.metadata["image/png"]["width"] - shown_at) <= 1
+
+
 def test_every_table_of_every_page_is_captioned_whole_and_shows_no_nan(small_book):
     for page in sorted((small_book / "_build" / "html" / "book").glob("*.html")):
         html = page.read_text()

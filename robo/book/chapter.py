@@ -16,6 +16,7 @@ after its ``parameters`` cell. Then:
 """
 from __future__ import annotations
 
+import io
 import json
 import math
 from pathlib import Path
@@ -27,6 +28,8 @@ from robo.blockworld.readings import BY_NAME, Readings
 from robo.blockworld.simulator import World
 from robo.book.chapters import chapter as chapter_spec
 from robo.errors import InputError
+
+DPI = 150  # the figures' PNG files, which the pages show at the figure's size
 
 
 def open(stem: str, namespace: dict) -> Chapter:  # noqa: A001 - reads like the notebook line
@@ -107,16 +110,21 @@ class Chapter:
             self.note(key, text)
 
     def figure(self, fig, name: str):
-        """Save ``fig`` as PNG and SVG, then show it with links to both files."""
+        """Save ``fig`` as PNG and SVG, then show the PNG, at the figure's size, with links to both files.
+
+        The page shows the file's PNG (drawn at :data:`DPI`) instead of drawing the figure a third time.
+        """
         import matplotlib.pyplot as plt
-        from IPython.display import Markdown, display
+        from IPython.display import Image, Markdown, display
         folder = paths.figures(self.stem)
-        for ext in ("png", "svg"):
-            paths.write_atomic(folder / f"{name}.{ext}", lambda f, ext=ext: fig.savefig(
-                f, format=ext, dpi=150 if ext == "png" else None, bbox_inches="tight",
-                metadata={"Date": None} if ext == "svg" else None))
+        png = io.BytesIO()
+        fig.savefig(png, format="png", dpi=DPI, bbox_inches="tight")
+        paths.write_atomic(folder / f"{name}.png", png.getvalue())
+        paths.write_atomic(folder / f"{name}.svg", lambda f: fig.savefig(
+            f, format="svg", bbox_inches="tight", metadata={"Date": None}))
         plt.close(fig)
-        display(fig)
+        width = int.from_bytes(png.getbuffer()[16:20], "big")  # the PNG's IHDR: its width in pixels
+        display(Image(data=png.getvalue(), format="png", width=round(width * fig.dpi / DPI)))
         rel = f"figures/{self.stem}/{name}"
         display(Markdown(f"Download: {{download}}`PNG <{rel}.png>` · {{download}}`SVG <{rel}.svg>`"))
 
