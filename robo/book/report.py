@@ -260,7 +260,8 @@ def execute() -> Path:
     out = folder / "report.ipynb"
     try:
         papermill.execute_notebook(str(paths.report_source()), str(out), cwd=str(paths.root()),
-                                   kernel_name="python3", progress_bar=False, log_output=False)
+                                   kernel_name="python3", progress_bar=False, log_output=False,
+                                   request_save_on_cell_execute=False)
     except papermill.PapermillExecutionError as e:
         raise RuntimeError(f"the report failed: {e.ename}: {e.evalue}".splitlines()[0]) from None
     return out

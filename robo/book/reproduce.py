@@ -137,7 +137,8 @@ def execute(stem: str, params: dict, commit: str, versions: dict, progress: bool
         out = Path(tmp) / target.name
         try:
             papermill.execute_notebook(str(source), str(out), parameters=params, cwd=str(paths.book()),
-                                       kernel_name="python3", progress_bar=progress, log_output=False, **forked)
+                                       kernel_name="python3", progress_bar=progress, log_output=False,
+                                       request_save_on_cell_execute=False, **forked)  # written once, at the end
         except papermill.PapermillExecutionError as e:
             _report(stem, out, e)
             raise ChapterFailed(f"chapter {stem} failed: {e.ename}: {e.evalue}".splitlines()[0]) from None
