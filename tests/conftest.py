@@ -6,11 +6,14 @@ import json
 import math
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 import warnings
 from collections import Counter
 from pathlib import Path
+from types import SimpleNamespace
 
 import hypothesis.strategies as st
 import numpy as np
@@ -108,6 +111,10 @@ def uses(item, fixture: str) -> bool:
 
 # pytest's cache holds each test's seconds from the last run that ran it, to order the long readers by
 DURATIONS = "robo/durations"
+# Seconds of the shortest tests that need no shared fixture, kept for the very end: a worker hands its next unit
+# to the other only when it starts its last, so without them a worker can finish a long reader alone while the
+# other sits idle; about the longest reader's time
+FILLER_SECONDS = 25.0
 _seconds: dict = {}
 
 
@@ -135,7 +142,20 @@ def pytest_collection_modifyitems(config, items):
         for item in long:
             unit[_scope(item)] += seconds.get(item.nodeid, math.inf)
         long.sort(key=lambda item: -unit[_scope(item)])
-        items[:] = readers[:1] + others + long + [item for item in readers[1:] if item not in long]
+        filler = _shortest([item for item in others if _scope(item) == item.nodeid], seconds, FILLER_SECONDS)
+        items[:] = (readers[:1] + [item for item in others if item not in filler] + long
+                    + [item for item in readers[1:] if item not in long] + [item for item in others if item in filler])
+
+
+def _shortest(items: list, seconds: dict, budget: float) -> set:
+    """The shortest of the timed ``items``, as many as fit in ``budget`` seconds together."""
+    chosen, total = set(), 0.0
+    for item in sorted((item for item in items if item.nodeid in seconds), key=lambda item: seconds[item.nodeid]):
+        total += seconds[item.nodeid]
+        if total > budget:
+            break
+        chosen.add(item)
+    return chosen
 
 
 def pytest_runtest_logreport(report):
@@ -227,13 +247,58 @@ def copy_of(book: Path, folder: Path) -> Path:
     return root
 
 
+def half_written(book: Path) -> list[str]:
+    """What in ``book`` is half written: a temporary file, or a results file, page or figure that does not read
+    whole."""
+    import nbformat
+    found = [f"temporary {p}" for p in book.rglob("*") if p.name.endswith(".tmp")]
+    for path in book.rglob("*.json"):
+        try:
+            json.loads(path.read_text())
+        except ValueError:
+            found.append(f"not JSON {path}")
+    for path in book.glob("*.ipynb"):
+        try:
+            nbformat.read(path, as_version=4)
+        except Exception:  # noqa: BLE001 - whatever nbformat makes of half a notebook
+            found.append(f"not a notebook {path}")
+    for path in book.rglob("*.png"):
+        data = path.read_bytes()
+        if not (data.startswith(b"\x89PNG") and data.rstrip(b"\x00").endswith(b"IEND\xaeB`\x82")):
+            found.append(f"not a whole PNG {path}")
+    return found
+
+
+def _written_since(folder: Path, start: float) -> bool:
+    for path in folder.glob("*.png"):
+        try:
+            if path.stat().st_mtime > start:
+                return True
+        except FileNotFoundError:  # renamed into place meanwhile
+            pass
+    return False
+
+
 @pytest.fixture(scope="session")
 def at_gamma_0_9(small_book, tmp_path_factory):
     """A copy of the small book run again at gamma 0.9 for one-block and several-environments (the latter with
-    the small book's parameters): the copy and what the run printed."""
+    the small book's parameters): killed in the middle of one-block's work (once it has written a figure), then
+    run again to the end. The copy, what the last run printed, and what the kill left: whether it came before the
+    run ended, and what it left half written (:func:`half_written`)."""
     from robo.book.chapters import chapter
     root = copy_of(small_book, tmp_path_factory.mktemp("gamma"))
     declared = {p.name for p in chapter("several-environments").parameters}
     small = [a for name, value in SMALL.items() if name in declared for a in ("-p", name, value)]
-    return root, reproduce_in(root, "--only", "one-block", "--only", "several-environments", "-p", "gamma", "0.9",
-                              *small, "--no-build")
+    args = ["--only", "one-block", "--only", "several-environments", "-p", "gamma", "0.9", *small, "--no-build"]
+    env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(root / ".cache")}
+    figures, start = root / "book" / "figures" / "one-block", time.time()
+    proc = subprocess.Popen([sys.executable, "-m", "robo.cli", "reproduce", *args], cwd=root, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None and not _written_since(figures, start):
+        time.sleep(0.05)
+    killed = SimpleNamespace(midway=proc.poll() is None)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed.left = half_written(root / "book")
+    return root, reproduce_in(root, *args), killed

@@ -2,18 +2,13 @@
 import ast
 import contextlib
 import json
-import os
 import re
 import shutil
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import nbformat
 import pytest
-from conftest import REPO, copy_of, reproduce_in, robo_main
+from conftest import REPO, copy_of, half_written, reproduce_in, robo_main
 
 from robo.blockworld.families import parse_family
 from robo.blockworld.readings import Readings
@@ -261,7 +256,7 @@ def test_scorecard_lists_every_published_number(small_book):
 
 @pytest.mark.long
 def test_rerun_with_an_override_recomputes_that_chapter(small_book, at_gamma_0_9):
-    root, done = at_gamma_0_9  # a copy: the shared small book keeps its defaults for the tests after this one
+    root, done, _ = at_gamma_0_9  # a copy: the shared small book keeps its defaults for the tests after this one
     assert done.returncode == 0, done.stderr[-2000:]
     results = json.loads((root / "book" / "results" / "one-block.json").read_text())
     expected = experiments.rank(parse_family("one-block"), Readings(gamma=0.9))
@@ -345,40 +340,23 @@ def test_a_failing_chapter_leaves_its_report_and_the_others_still_run(rerun):
     assert not (root / "_build" / "reports" / "one-block.log").exists()
 
 
-def written_since(folder, start: float) -> bool:
-    for path in folder.glob("*.png"):
-        try:
-            if path.stat().st_mtime > start:
-                return True
-        except FileNotFoundError:  # renamed into place meanwhile
-            pass
-    return False
-
-
 @pytest.mark.long
-def test_a_killed_reproduce_leaves_nothing_half_written_and_runs_again(small_book, tmp_path):
-    root = copy_of(small_book, tmp_path)
-    env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(tmp_path / "fresh-cache")}
-    args = [sys.executable, "-m", "robo.cli", "reproduce", "--only", "one-block", "--no-build"]
-    figures = root / "book" / "figures" / "one-block"
-    start = time.time()
-    proc = subprocess.Popen(args, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and proc.poll() is None and not written_since(figures, start):
-        time.sleep(0.05)  # until the chapter has written its first figure: killed in the middle of its work
-    assert proc.poll() is None, "the chapter finished before it could be killed"
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
-    book = root / "book"
-    assert not [p for p in book.rglob("*") if p.name.endswith(".tmp")], "no temporary file is left in book/"
-    for path in book.rglob("*.json"):
-        json.loads(path.read_text())
-    for path in book.glob("*.ipynb"):
-        nbformat.read(path, as_version=4)
-    for path in book.rglob("*.png"):
-        data = path.read_bytes()
-        assert data.startswith(b"\x89PNG") and data.rstrip(b"\x00").endswith(b"IEND\xaeB`\x82"), path
-    done = subprocess.run(args, cwd=root, env=env, capture_output=True, text=True)
+def test_a_killed_reproduce_leaves_nothing_half_written_and_runs_again(at_gamma_0_9):
+    root, done, killed = at_gamma_0_9
+    assert killed.midway, "the chapter finished before it could be killed"
+    assert killed.left == [], "nothing is left half written"
     assert done.returncode == 0, done.stderr[-2000:]
-    assert json.loads((book / "results" / "one-block.json").read_text())["n_worlds"] == 64
+    assert json.loads((root / "book" / "results" / "one-block.json").read_text())["n_worlds"] == 64
+
+
+def test_half_written_finds_a_temporary_file_and_files_cut_short(tmp_path):
+    (tmp_path / "figures").mkdir()
+    png = b"\x89PNG\r\n\x1a\n" + b"\x00" * 16 + b"IEND\xaeB`\x82"
+    (tmp_path / "figures" / "whole.png").write_bytes(png)
+    (tmp_path / "figures" / "cut.png").write_bytes(png[:-4])
+    (tmp_path / "results.json").write_text('{"a": 1}')
+    (tmp_path / "cut.json").write_text('{"a": ')
+    (tmp_path / "page.ipynb").write_text('{"cells": [')
+    (tmp_path / ".page.ipynb.123.tmp").write_text("")
+    found = sorted(f.split()[-1].removeprefix(str(tmp_path) + "/") for f in half_written(tmp_path))
+    assert found == [".page.ipynb.123.tmp", "cut.json", "figures/cut.png", "page.ipynb"]  # not the whole ones

@@ -135,3 +135,20 @@ def test_the_long_readers_come_longest_unit_first_as_the_last_run_timed_them():
     conftest.pytest_collection_modifyitems(Config, items)
     # a group counts as one: i and j (7 s) before f (5 s); k was never timed, so it comes first
     assert [i.name for i in items] == ["b", "a", "k", "h", "i", "j", "f", "g"]
+
+
+def test_the_shortest_tests_that_read_no_shared_fixture_come_last_as_many_as_fill_the_budget(monkeypatch):
+    import conftest
+
+    timed = {"a": 0.5, "c": 0.2, "d": 9.0, "e": 0.1, "f": 0.3, "x": 0.4, "y": 0.1}
+
+    class Config:
+        class cache:
+            get = staticmethod(lambda key, default: timed if key == conftest.DURATIONS else default)
+
+    monkeypatch.setattr(conftest, "FILLER_SECONDS", 0.7)
+    items = [Item("a", ()), Item("b", ("small_book",)), Item("c", ()), Item("d", ("small_book",), long=True),
+             Item("e", ()), Item("f", ()), Item("g", ()), Item("x", (), group="pair"), Item("y", (), group="pair")]
+    conftest.pytest_collection_modifyitems(Config, items)
+    # e, c and f (0.6 s) fit in 0.7 s, a no more; g was never timed; x and y run as one unit, where they were
+    assert [i.name for i in items] == ["b", "a", "g", "x", "y", "d", "c", "e", "f"]

@@ -451,7 +451,7 @@ def test_the_chapter_writes_the_one_block_results(small_book):
 
 @pytest.mark.long
 def test_reproduce_with_another_gamma_recomputes_the_results(at_gamma_0_9):
-    root, done = at_gamma_0_9
+    root, done, _ = at_gamma_0_9
     assert done.returncode == 0, done.stderr[-2000:]
     results = json.loads((root / "book" / "results" / "several-environments.json").read_text())
     assert results["parameters"]["gamma"] == 0.9
