@@ -89,8 +89,8 @@ def book_sources(root: Path) -> Path:
 
 # Session fixtures too costly to build twice, and the group of the tests that use them: each group runs on one
 # worker (`make test`: pytest-xdist, ``--dist loadgroup``), so each fixture is built once.
-# (rerun is test_book.py's, imported test_layout.py's: a module's fixture, built once per worker that runs its tests)
-GROUPS = {"two_block_ranking": "two-block", "rerun": "rerun", "at_gamma_0_9": "gamma-0.9", "imported": "layout"}
+# (imported is test_layout.py's: a module's fixture, built once per worker that runs its tests)
+GROUPS = {"two_block_ranking": "two-block", "rerun": "rerun", "imported": "layout"}
 # The small book is built once for the whole run instead (:func:`shared`), and its tests run on every worker: the
 # first test that asks for it is moved to the front, so that it is built while the other workers run the tests that
 # do not need it, which come next; the tests that read it come last, the long ones (a rerun, a browser) first.
@@ -279,17 +279,33 @@ def _written_since(folder: Path, start: float) -> bool:
     return False
 
 
+# how the second run of ``rerun`` ends: its three chapters and the three pages that read every result ran, and only
+# the chapter made to fail failed
+FAILED = "1 of 6 chapters failed: rerun;"
+
+
 @pytest.fixture(scope="session")
-def at_gamma_0_9(small_book, tmp_path_factory):
-    """A copy of the small book run again at gamma 0.9 for one-block and several-environments (the latter with
-    the small book's parameters): killed in the middle of one-block's work (once it has written a figure), then
-    run again to the end. The copy, what the last run printed, and what the kill left: whether it came before the
-    run ended, and what it left half written (:func:`half_written`)."""
+def rerun(small_book, tmp_path_factory):
+    """A copy of the small book run again as after a crash: one-block and several-environments at gamma 0.9 (the
+    latter with the small book's parameters), and the rerun chapter, made to fail. The first run is killed in the
+    middle of one-block's work, once it has written a figure (and cached its ranking); the second runs to the end.
+
+    Returns ``root``, the copy; ``done``, what the second run printed; ``midway``, whether the kill came before the
+    first run ended; ``left``, what it left half written (:func:`half_written`); and ``before``, the mtimes of the
+    pages that every run writes again, before the first.
+    """
+    import nbformat
+
     from robo.book.chapters import chapter
-    root = copy_of(small_book, tmp_path_factory.mktemp("gamma"))
+    root = copy_of(small_book, tmp_path_factory.mktemp("rerun"))
+    nb = nbformat.read(root / "notebooks" / "rerun.ipynb", as_version=4)
+    nb.cells.insert(3, nbformat.v4.new_code_cell('raise RuntimeError("made to fail")'))
+    nbformat.write(nb, root / "notebooks" / "rerun.ipynb")
+    before = {stem: (root / "book" / f"{stem}.ipynb").stat().st_mtime_ns for stem in ("one-block", "scorecard")}
     declared = {p.name for p in chapter("several-environments").parameters}
     small = [a for name, value in SMALL.items() if name in declared for a in ("-p", name, value)]
-    args = ["--only", "one-block", "--only", "several-environments", "-p", "gamma", "0.9", *small, "--no-build"]
+    args = ["--only", "rerun", "--only", "one-block", "--only", "several-environments", "-p", "gamma", "0.9", *small,
+            "--no-build"]
     env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(root / ".cache")}
     figures, start = root / "book" / "figures" / "one-block", time.time()
     proc = subprocess.Popen([sys.executable, "-m", "robo.cli", "reproduce", *args], cwd=root, env=env,
@@ -297,8 +313,8 @@ def at_gamma_0_9(small_book, tmp_path_factory):
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None and not _written_since(figures, start):
         time.sleep(0.05)
-    killed = SimpleNamespace(midway=proc.poll() is None)
+    midway = proc.poll() is None
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    killed.left = half_written(root / "book")
-    return root, reproduce_in(root, *args), killed
+    left = half_written(root / "book")
+    return SimpleNamespace(root=root, done=reproduce_in(root, *args), midway=midway, left=left, before=before)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from conftest import REPO, copy_of, half_written, reproduce_in, robo_main
+from conftest import FAILED, REPO, half_written, robo_main
 
 from robo.blockworld.families import parse_family
 from robo.blockworld.readings import Readings
@@ -216,23 +216,12 @@ def test_the_build_page_lists_every_chapter_with_its_time_cache_parameters_and_c
     assert built["slowest_seconds"] <= built["wall_seconds"] <= built["total_seconds"] + 60, "first start to last end"
 
 
-@pytest.fixture(scope="session")
-def rerun(small_book, tmp_path_factory):
-    """A copy of the small book run again for one-block, whose results lie in the cache, and for a chapter made to
-    fail (rerun): what that run printed, and the copy, with the mtimes of the pages it should write again."""
-    root = copy_of(small_book, tmp_path_factory.mktemp("rerun"))
-    nb = nbformat.read(root / "notebooks" / "rerun.ipynb", as_version=4)
-    nb.cells.insert(3, nbformat.v4.new_code_cell('raise RuntimeError("made to fail")'))
-    nbformat.write(nb, root / "notebooks" / "rerun.ipynb")
-    before = {stem: (root / "book" / f"{stem}.ipynb").stat().st_mtime_ns for stem in ("one-block", "scorecard")}
-    return root, reproduce_in(root, "--only", "rerun", "--only", "one-block", "--no-build"), before
-
-
 @pytest.mark.long
 def test_a_rerun_takes_its_expensive_results_from_the_cache_and_the_build_page_says_so(rerun):
     import pandas as pd
-    root, done, _ = rerun  # another chapter fails in the same run: the others are still made as ever
-    assert "1 of 5 chapters failed: rerun" in done.stderr, done.stderr[-2000:]
+    root, done = rerun.root, rerun.done  # another chapter fails in the same run: the others are still made as ever
+    assert FAILED in done.stderr, done.stderr[-2000:]
+    # what the killed run cached, the run after it reads
     cache = json.loads((root / "book" / "results" / "one-block.json").read_text())["cache"]
     assert cache["misses"] == 0 and cache["hits"] >= 1
     table = pd.read_csv(root / "book" / "tables" / "build" / "chapters.csv").set_index("chapter")
@@ -255,9 +244,9 @@ def test_scorecard_lists_every_published_number(small_book):
 
 
 @pytest.mark.long
-def test_rerun_with_an_override_recomputes_that_chapter(small_book, at_gamma_0_9):
-    root, done, _ = at_gamma_0_9  # a copy: the shared small book keeps its defaults for the tests after this one
-    assert done.returncode == 0, done.stderr[-2000:]
+def test_rerun_with_an_override_recomputes_that_chapter(small_book, rerun):
+    root, done = rerun.root, rerun.done  # a copy: the shared small book keeps its defaults for the tests after it
+    assert FAILED in done.stderr, done.stderr[-2000:]
     results = json.loads((root / "book" / "results" / "one-block.json").read_text())
     expected = experiments.rank(parse_family("one-block"), Readings(gamma=0.9))
     assert results["parameters"]["gamma"] == 0.9
@@ -327,9 +316,9 @@ def test_scorecard_page_links_the_unrounded_csv_and_counts_its_stand_ins(small_b
 
 @pytest.mark.long
 def test_a_failing_chapter_leaves_its_report_and_the_others_still_run(rerun):
-    root, done, before = rerun
+    root, done, before = rerun.root, rerun.done, rerun.before
     assert done.returncode == 1, done.stderr[-2000:]
-    assert "1 of 5 chapters failed: rerun" in done.stderr
+    assert FAILED in done.stderr
     report = nbformat.read(root / "_build" / "reports" / "rerun.ipynb", as_version=4)
     failing = [c for c in report.cells if c.cell_type == "code" and "made to fail" in c.source]
     assert failing and failing[0].outputs[0].output_type == "error"
@@ -341,12 +330,11 @@ def test_a_failing_chapter_leaves_its_report_and_the_others_still_run(rerun):
 
 
 @pytest.mark.long
-def test_a_killed_reproduce_leaves_nothing_half_written_and_runs_again(at_gamma_0_9):
-    root, done, killed = at_gamma_0_9
-    assert killed.midway, "the chapter finished before it could be killed"
-    assert killed.left == [], "nothing is left half written"
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert json.loads((root / "book" / "results" / "one-block.json").read_text())["n_worlds"] == 64
+def test_a_killed_reproduce_leaves_nothing_half_written_and_runs_again(rerun):
+    assert rerun.midway, "the chapter finished before it could be killed"
+    assert rerun.left == [], "nothing is left half written"
+    assert FAILED in rerun.done.stderr, rerun.done.stderr[-2000:]  # the chapter made to fail, and no other
+    assert json.loads((rerun.root / "book" / "results" / "one-block.json").read_text())["n_worlds"] == 64
 
 
 def test_half_written_finds_a_temporary_file_and_files_cut_short(tmp_path):

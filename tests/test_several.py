@@ -5,6 +5,7 @@ import json
 import gymnasium
 import numpy as np
 import pytest
+from conftest import FAILED
 from gymnasium.utils.env_checker import check_env
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -450,9 +451,9 @@ def test_the_chapter_writes_the_one_block_results(small_book):
 
 
 @pytest.mark.long
-def test_reproduce_with_another_gamma_recomputes_the_results(at_gamma_0_9):
-    root, done, _ = at_gamma_0_9
-    assert done.returncode == 0, done.stderr[-2000:]
+def test_reproduce_with_another_gamma_recomputes_the_results(rerun):
+    root, done = rerun.root, rerun.done
+    assert FAILED in done.stderr, done.stderr[-2000:]  # the chapter made to fail, and no other
     results = json.loads((root / "book" / "results" / "several-environments.json").read_text())
     assert results["parameters"]["gamma"] == 0.9
     ceiling = several.optimal_utilities(ONE_BLOCK, Readings(gamma=0.9)).mean()
