@@ -124,6 +124,22 @@ def test_a_forked_kernel_runs_its_exit_handlers_as_it_ends(served):
     assert (served.tmp / "ROBO_ROOT.ended").exists()
 
 
+def seconds_to_end(path):
+    """From the end of a notebook's last cell to the end of its run, when its kernel has ended."""
+    from datetime import datetime
+    nb = nbformat.read(path, as_version=4)
+    ends = [c.metadata.get("papermill", {}).get("end_time") for c in nb.cells]
+    ends = [datetime.fromisoformat(end) for end in ends if end]
+    return (datetime.fromisoformat(nb.metadata.papermill.end_time) - max(ends)).total_seconds()
+
+
+def test_a_forked_kernel_ends_when_asked_not_when_jupyter_gives_up_on_it(served):
+    # a kernel that has not ended 2.5 s after the shutdown request is ended with SIGTERM: before its control thread
+    # was waited for while IOPub still ran, this failed in 6 of 12 runs here
+    names = ["first.ipynb", "second.ipynb", "failed.ipynb", "chapter-out.ipynb"]
+    assert max(seconds_to_end(served.tmp / name) for name in names) < 2.0
+
+
 def test_forked_stands_for_a_popen_of_another_process():
     proc = subprocess.Popen(["sleep", "30"])
     kernel = kernels.Forked(proc.pid)

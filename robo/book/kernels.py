@@ -182,12 +182,30 @@ def _end(code: int) -> None:
     then the process exits (as multiprocessing ends the processes it forks)."""
     import atexit
     import threading
+    _stop_control_thread()
     threading._shutdown()
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):
             stream.flush()
     os._exit(code)
+
+
+def _stop_control_thread(seconds: float = 5.0) -> None:
+    """Let the kernel's control thread finish, while its IOPub thread still runs.
+
+    The control thread answers the shutdown request, then flushes the output through the IOPub thread. ipykernel's
+    own exit handler stops IOPub first and only then waits for the control thread: one still flushing then waits
+    on IOPub for good, until Jupyter ends the kernel with SIGTERM two and a half seconds later. It happened to
+    about one kernel in ten here. The shutdown request has already asked the control thread to stop.
+    """
+    app = sys.modules.get("ipykernel.kernelapp")
+    if app is None or not app.IPKernelApp.initialized():
+        return
+    control = app.IPKernelApp.instance().control_thread
+    if control is not None and control.is_alive():
+        control.stop()  # in case the kernel ends otherwise
+        control.join(seconds)
 
 
 class Forked:
@@ -245,8 +263,10 @@ def manager(address: str):
     """A Jupyter kernel manager class whose kernels the server at ``address`` forks."""
     import uuid
 
-    from jupyter_client import AsyncKernelManager
+    import zmq
+    from jupyter_client import AsyncKernelClient, AsyncKernelManager
     from jupyter_client.provisioning import LocalProvisioner
+    from traitlets import default
 
     class ForkedProvisioner(LocalProvisioner):
         async def launch_kernel(self, cmd, **kwargs):
@@ -255,7 +275,18 @@ def manager(address: str):
             self.process, self.pid, self.pgid, self.cwd = Forked(pid), pid, pid, cwd
             return self.connection_info
 
+    class ForkedKernelClient(AsyncKernelClient):
+        def _context_default(self):
+            # the client connects before the kernel listens: it tries again every 10 ms, not zmq's 100
+            context = super()._context_default()
+            context.setsockopt(zmq.RECONNECT_IVL, 10)
+            return context
+
     class ForkedKernelManager(AsyncKernelManager):
+        @default("client_factory")
+        def _client_factory_default(self):
+            return ForkedKernelClient
+
         async def _async_pre_start_kernel(self, **kw):
             if self.provisioner is None:
                 self.kernel_id = self.kernel_id or kw.pop("kernel_id", None) or str(uuid.uuid4())
