@@ -63,11 +63,22 @@ def robo_main(*args: str, env: dict | None = None) -> subprocess.CompletedProces
     return subprocess.CompletedProcess(["robo", *args], code, out.getvalue(), err.getvalue())
 
 
-def reproduce_in(root: Path, *args: str, env_extra=None) -> subprocess.CompletedProcess:
-    """Run `robo reproduce` with ROBO_ROOT=root (a copy of the book's sources)."""
+def in_project(root: Path, *args: str, env_extra=None) -> tuple[list[str], dict]:
+    """The command line of `robo *args`, and how to start it in the project at ``root`` (a copy of the book's
+    sources): there, with ROBO_ROOT=root and a cache of its own."""
     env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(root / ".cache"), **(env_extra or {})}
-    return subprocess.run([sys.executable, "-m", "robo.cli", "reproduce", *args], cwd=root, env=env,
-                          capture_output=True, text=True)
+    return [sys.executable, "-m", "robo.cli", *args], {"cwd": root, "env": env}
+
+
+def robo_in(root: Path, *args: str, env_extra=None) -> subprocess.CompletedProcess:
+    """Run `robo *args` in the project at ``root`` (:func:`in_project`)."""
+    argv, where = in_project(root, *args, env_extra=env_extra)
+    return subprocess.run(argv, **where, capture_output=True, text=True)
+
+
+def reproduce_in(root: Path, *args: str, env_extra=None) -> subprocess.CompletedProcess:
+    """Run `robo reproduce` in the project at ``root`` (:func:`in_project`)."""
+    return robo_in(root, "reproduce", *args, env_extra=env_extra)
 
 
 def book_sources(root: Path) -> Path:
@@ -306,10 +317,10 @@ def rerun(small_book, tmp_path_factory):
     small = [a for name, value in SMALL.items() if name in declared for a in ("-p", name, value)]
     args = ["--only", "rerun", "--only", "one-block", "--only", "several-environments", "-p", "gamma", "0.9", *small,
             "--no-build"]
-    env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(root / ".cache")}
+    argv, where = in_project(root, "reproduce", *args)
     figures, start = root / "book" / "figures" / "one-block", time.time()
-    proc = subprocess.Popen([sys.executable, "-m", "robo.cli", "reproduce", *args], cwd=root, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(argv, **where, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None and not _written_since(figures, start):
         time.sleep(0.05)

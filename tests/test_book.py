@@ -156,7 +156,7 @@ def test_a_page_shows_the_png_it_offers_at_the_size_the_figure_is_drawn(small_bo
     from robo.book.chapter import DPI
     nb = nbformat.read(small_book / "book" / "one-block.ipynb", as_version=4)
     shown = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if "image/png" in o.get("data", {})]
-    files = {(p.read_bytes()): p for p in (small_book / "book" / "figures" / "one-block").glob("*.png")}
+    files = {p.read_bytes(): p for p in (small_book / "book" / "figures" / "one-block").glob("*.png")}
     assert shown and len(shown) == len(files)
     for output in shown:
         data = base64.b64decode(output.data["image/png"])

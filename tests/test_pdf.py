@@ -8,13 +8,12 @@ import os
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
 import yaml
-from conftest import REPO
+from conftest import REPO, robo_in
 
 from robo.book import tables
 
@@ -34,11 +33,6 @@ def tool(name: str) -> str:
     return exe
 
 
-def robo_pdf(root: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(root / ".cache")}
-    return subprocess.run([sys.executable, "-m", "robo.cli", "pdf"], cwd=root, env=env, capture_output=True, text=True)
-
-
 @pytest.fixture(scope="module")
 def printed(request):
     """The project root and its PDF."""
@@ -52,7 +46,7 @@ def printed(request):
             pytest.fail("Chromium is missing: apt-get install chromium")
         pytest.skip("Chromium is not installed here (apt-get install chromium); CI installs it")
     root = request.getfixturevalue("small_book")
-    done = robo_pdf(root)
+    done = robo_in(root, "pdf")
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert done.stdout.strip() == f"wrote {root / '_build' / 'pdf' / 'robo.pdf'}"
     return root, root / "_build" / "pdf" / "robo.pdf"
@@ -125,7 +119,7 @@ def links_to_its_copy_in_the_site(root: Path, pdf: Path) -> None:
 
 def test_the_pdf_of_a_book_not_executed_is_one_line_and_status_2(tmp_path):
     shutil.copy(REPO / "_toc.yml", tmp_path / "_toc.yml")
-    refused_as_not_executed(robo_pdf(tmp_path))
+    refused_as_not_executed(robo_in(tmp_path, "pdf"))
     assert not (tmp_path / "_build" / "pdf").exists()
 
 

@@ -10,12 +10,11 @@ import os
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import REPO
+from conftest import REPO, robo_in
 from test_pdf import links_to_its_copy_in_the_site, refused_as_not_executed, text_of, tool
 
 from robo.book import report
@@ -27,12 +26,6 @@ pytestmark = [pytest.mark.xdist_group("prints"), pytest.mark.long]
 MIN_PAGES, MAX_PAGES = 4, 8
 SECTIONS = ("1 What the paper claims", "2 How it was reproduced", "3 The scorecard", "4 The recovered figures",
             "5 Beyond the paper", "6 Cost", "References")
-
-
-def robo_report(root: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "ROBO_ROOT": str(root), "ROBO_CACHE": str(root / ".cache")}
-    return subprocess.run([sys.executable, "-m", "robo.cli", "report"], cwd=root, env=env, capture_output=True,
-                          text=True)
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +41,7 @@ def printed(request):
             pytest.fail("Chromium is missing: apt-get install chromium")
         pytest.skip("Chromium is not installed here (apt-get install chromium); CI installs it")
     root = request.getfixturevalue("small_book")
-    done = robo_report(root)
+    done = robo_in(root, "report")
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert done.stdout.strip() == f"wrote {root / '_build' / 'pdf' / 'report.pdf'}"
     return root, root / "_build" / "pdf" / "report.pdf"
@@ -111,5 +104,5 @@ def test_the_landing_page_links_the_report_in_the_site(printed):
 
 def test_the_report_of_a_book_not_executed_is_one_line_and_status_2(tmp_path):
     shutil.copy(REPO / "_toc.yml", tmp_path / "_toc.yml")
-    refused_as_not_executed(robo_report(tmp_path))
+    refused_as_not_executed(robo_in(tmp_path, "report"))
     assert not (tmp_path / "_build").exists()
